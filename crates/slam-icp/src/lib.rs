@@ -1,0 +1,1 @@
+//! slam-icp: see the crate README.

@@ -1,0 +1,1 @@
+//! slam-map: see the crate README.

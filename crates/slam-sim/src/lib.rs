@@ -1,0 +1,1 @@
+//! slam-sim: see the crate README.
