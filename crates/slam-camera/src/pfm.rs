@@ -54,7 +54,11 @@ pub fn parse_pfm(bytes: &[u8], origin: &Path) -> Result<FloatImage> {
     let n = width as usize * height as usize;
     let body = bytes.get(pos..).unwrap_or(&[]);
     if body.len() < n * 4 {
-        return Err(Error::parse(origin, 0, format!("PFM body truncated: {} bytes for {width}x{height} floats", body.len())));
+        return Err(Error::parse(
+            origin,
+            0,
+            format!("PFM body truncated: {} bytes for {width}x{height} floats", body.len()),
+        ));
     }
     let mut data = vec![0f32; n];
     for row in 0..height as usize {

@@ -116,7 +116,11 @@ impl StereoRig {
                 continue; // Tr:, R0_rect: and friends
             }
             let arr: [f64; 12] = values.as_slice().try_into().map_err(|_| {
-                Error::parse(path, line_no, format!("expected 12 numbers of a 3x4 projection matrix, found {}", values.len()))
+                Error::parse(
+                    path,
+                    line_no,
+                    format!("expected 12 numbers of a 3x4 projection matrix, found {}", values.len()),
+                )
             })?;
             rows.push((label, arr, line_no));
         }
@@ -127,15 +131,18 @@ impl StereoRig {
                 rows.get(index).map(|r| (r.1, r.2))
             }
         };
-        let (p0, _) = find("P0", 0)
-            .ok_or_else(|| Error::parse(path, 0, "no left projection matrix (P0) found; truncated calibration file?"))?;
-        let (p1, line1) = find("P1", 1)
-            .ok_or_else(|| Error::parse(path, 0, "no right projection matrix (P1) found; truncated calibration file?"))?;
+        let (p0, _) = find("P0", 0).ok_or_else(|| {
+            Error::parse(path, 0, "no left projection matrix (P0) found; truncated calibration file?")
+        })?;
+        let (p1, line1) = find("P1", 1).ok_or_else(|| {
+            Error::parse(path, 0, "no right projection matrix (P1) found; truncated calibration file?")
+        })?;
         if p1[0] == 0.0 {
             return Err(Error::parse(path, line1, "P1[0,0] is zero"));
         }
         let baseline = -p1[3] / p1[0];
-        Self::new(p0[0], p0[5], p0[2], p0[6], baseline, width, height).map_err(|e| Error::parse(path, line1, e.to_string()))
+        Self::new(p0[0], p0[5], p0[2], p0[6], baseline, width, height)
+            .map_err(|e| Error::parse(path, line1, e.to_string()))
     }
 
     /// Writes the rig as KITTI `calib.txt` rows P0 and P1 (and P2, P3 copies for tools that expect them).
@@ -194,8 +201,9 @@ impl StereoRig {
             return Err(Error::parse(right, 0, "projection_matrix[0] is zero"));
         }
         let baseline = -r.p[3] / r.p[0];
-        Self::new(l.p[0], l.p[5], l.p[2], l.p[6], baseline, l.width, l.height)
-            .map_err(|e| Error::parse(right, 0, format!("{e}: does the right projection matrix carry Tx = -fx*baseline?")))
+        Self::new(l.p[0], l.p[5], l.p[2], l.p[6], baseline, l.width, l.height).map_err(|e| {
+            Error::parse(right, 0, format!("{e}: does the right projection matrix carry Tx = -fx*baseline?"))
+        })
     }
 
     /// Finds and reads a rig file in `dir`: `rig.toml`, then `calib.txt` (KITTI) with the
@@ -213,7 +221,10 @@ impl StereoRig {
         if l.is_file() && r.is_file() {
             return Self::from_camera_info_yaml(&l, &r);
         }
-        Err(Error::layout(dir, "no calibration found: expected rig.toml, calib.txt (KITTI) or left.yaml + right.yaml (ROS CameraInfo)"))
+        Err(Error::layout(
+            dir,
+            "no calibration found: expected rig.toml, calib.txt (KITTI) or left.yaml + right.yaml (ROS CameraInfo)",
+        ))
     }
 }
 
@@ -239,7 +250,10 @@ impl CameraInfoYaml {
         let scalar = |key: &str| -> Result<u32> {
             for (i, line) in lines.iter().enumerate() {
                 if let Some(rest) = line.trim().strip_prefix(key).and_then(|r| r.strip_prefix(':')) {
-                    return rest.trim().parse::<u32>().map_err(|_| Error::parse(path, i + 1, format!("{key} must be a positive integer")));
+                    return rest
+                        .trim()
+                        .parse::<u32>()
+                        .map_err(|_| Error::parse(path, i + 1, format!("{key} must be a positive integer")));
                 }
             }
             Err(Error::parse(path, 0, format!("missing key '{key}'")))
@@ -274,10 +288,9 @@ impl CameraInfoYaml {
         }
         let inner = collected.split(']').next().unwrap_or("");
         let values = parse_numbers(inner).map_err(|m| Error::parse(path, end_line + 1, m))?;
-        let p: [f64; 12] = values
-            .as_slice()
-            .try_into()
-            .map_err(|_| Error::parse(path, end_line + 1, format!("projection_matrix needs 12 numbers, found {}", values.len())))?;
+        let p: [f64; 12] = values.as_slice().try_into().map_err(|_| {
+            Error::parse(path, end_line + 1, format!("projection_matrix needs 12 numbers, found {}", values.len()))
+        })?;
         Ok(Self { width, height, p })
     }
 }
@@ -319,7 +332,11 @@ mod tests {
     fn truncated_calib_names_file_and_line() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("calib.txt");
-        std::fs::write(&path, "P0: 707.0912 0 601.8873 0 0 707.0912 183.1104 0 0 0 1 0\nP1: 707.0912 0 601.8873 -379.8145 0 707").unwrap();
+        std::fs::write(
+            &path,
+            "P0: 707.0912 0 601.8873 0 0 707.0912 183.1104 0 0 0 1 0\nP1: 707.0912 0 601.8873 -379.8145 0 707",
+        )
+        .unwrap();
         let err = StereoRig::from_kitti_calib(&path, 10, 10).unwrap_err().to_string();
         assert!(err.contains("calib.txt:2") && err.contains("12 numbers"), "{err}");
         std::fs::write(&path, "P0: 707.0912 0 601.8873 0 0 707.0912 183.1104 0 0 0 1 0\n").unwrap();

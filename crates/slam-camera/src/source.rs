@@ -1,9 +1,9 @@
 //! The trait every frame source implements.
 
+use crate::Pose;
 use crate::error::Result;
 use crate::frame::StereoFrame;
 use crate::rig::StereoRig;
-use crate::Pose;
 
 /// A sequence of rectified stereo frames with its calibration.
 ///
