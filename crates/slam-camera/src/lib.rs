@@ -6,24 +6,27 @@
 //! (`T_world_camera`), camera axes x right, y down, z forward.
 
 pub mod error;
-// pub mod folder;
+pub mod folder;
 pub mod frame;
 pub mod image_io;
-// pub mod kitti;
-// pub mod middlebury;
+pub mod image_sequence;
+pub mod kitti;
+pub mod middlebury;
 pub mod pfm;
 pub mod rig;
+pub mod shared_data;
 pub mod source;
-// pub mod trajectory;
+pub mod trajectory;
 
 pub use error::{Error, Result};
-// pub use folder::StereoFolder;
+pub use folder::open_folder;
 pub use frame::{FrameImage, StereoFrame};
-// pub use kitti::KittiSequence;
-// pub use middlebury::MiddleburyPair;
+pub use image_sequence::ImageSequence;
+pub use kitti::open_kitti;
+pub use middlebury::MiddleburyPair;
 pub use rig::StereoRig;
 pub use source::StereoSource;
-// pub use trajectory::Trajectory;
+pub use trajectory::{Trajectory, TrajectoryFormat};
 
 /// A camera pose: camera-to-world rigid transform (`T_world_camera`).
 pub type Pose = nalgebra::Isometry3<f64>;

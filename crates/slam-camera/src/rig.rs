@@ -99,6 +99,12 @@ impl StereoRig {
     /// the first two unlabelled rows of 12 numbers. Baseline = -P1[0,3] / P1[0,0].
     /// KITTI calibration files hold no image size: pass it (read it from the first image).
     pub fn from_kitti_calib(path: &Path, width: u32, height: u32) -> Result<Self> {
+        Self::from_kitti_calib_rows(path, 0, 1, width, height)
+    }
+
+    /// Reads the rig of cameras `Pleft`/`Pright` (e.g. 2 and 3 for KITTI's colour pair) from a
+    /// KITTI `calib.txt`; unlabelled files are indexed by row. Baseline = -(Pr[0,3] - Pl[0,3]) / Pr[0,0].
+    pub fn from_kitti_calib_rows(path: &Path, left: usize, right: usize, width: u32, height: u32) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
         let mut rows: Vec<(Option<String>, [f64; 12], usize)> = Vec::new();
         for (i, line) in text.lines().enumerate() {
@@ -111,10 +117,10 @@ impl StereoRig {
                 Some((l, r)) => (Some(l.trim().to_string()), r),
                 None => (None, trimmed),
             };
-            let values = parse_numbers(rest).map_err(|m| Error::parse(path, line_no, m))?;
             if label.as_deref().is_some_and(|l| !l.starts_with('P')) {
                 continue; // Tr:, R0_rect: and friends
             }
+            let values = parse_numbers(rest).map_err(|m| Error::parse(path, line_no, m))?;
             let arr: [f64; 12] = values.as_slice().try_into().map_err(|_| {
                 Error::parse(
                     path,
@@ -124,25 +130,23 @@ impl StereoRig {
             })?;
             rows.push((label, arr, line_no));
         }
-        let find = |name: &str, index: usize| -> Option<([f64; 12], usize)> {
-            if rows.iter().any(|r| r.0.is_some()) {
-                rows.iter().find(|r| r.0.as_deref() == Some(name)).map(|r| (r.1, r.2))
-            } else {
-                rows.get(index).map(|r| (r.1, r.2))
-            }
+        let labelled = rows.iter().any(|r| r.0.is_some());
+        let find = |index: usize| -> Result<([f64; 12], usize)> {
+            let name = format!("P{index}");
+            let row =
+                if labelled { rows.iter().find(|r| r.0.as_deref() == Some(name.as_str())) } else { rows.get(index) };
+            row.map(|r| (r.1, r.2)).ok_or_else(|| {
+                Error::parse(path, 0, format!("no projection matrix {name} found; truncated calibration file?"))
+            })
         };
-        let (p0, _) = find("P0", 0).ok_or_else(|| {
-            Error::parse(path, 0, "no left projection matrix (P0) found; truncated calibration file?")
-        })?;
-        let (p1, line1) = find("P1", 1).ok_or_else(|| {
-            Error::parse(path, 0, "no right projection matrix (P1) found; truncated calibration file?")
-        })?;
-        if p1[0] == 0.0 {
-            return Err(Error::parse(path, line1, "P1[0,0] is zero"));
+        let (pl, _) = find(left)?;
+        let (pr, line_r) = find(right)?;
+        if pr[0] == 0.0 {
+            return Err(Error::parse(path, line_r, format!("P{right}[0,0] is zero")));
         }
-        let baseline = -p1[3] / p1[0];
-        Self::new(p0[0], p0[5], p0[2], p0[6], baseline, width, height)
-            .map_err(|e| Error::parse(path, line1, e.to_string()))
+        let baseline = -(pr[3] - pl[3]) / pr[0];
+        Self::new(pl[0], pl[5], pl[2], pl[6], baseline, width, height)
+            .map_err(|e| Error::parse(path, line_r, e.to_string()))
     }
 
     /// Writes the rig as KITTI `calib.txt` rows P0 and P1 (and P2, P3 copies for tools that expect them).
