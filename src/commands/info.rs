@@ -1,0 +1,74 @@
+//! `slam-rs info`: what a path holds.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, bail};
+use serde_json::json;
+use slam_camera::{StereoSource, Trajectory};
+
+/// Arguments of `slam-rs info`.
+#[derive(Debug, clap::Args)]
+pub struct InfoArgs {
+    /// A KITTI sequence folder, a stereo folder (left/ right/), a Middlebury pair folder or a
+    /// trajectory file (TUM or KITTI).
+    pub path: PathBuf,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs `slam-rs info`.
+pub fn run(args: InfoArgs) -> anyhow::Result<()> {
+    let path = &args.path;
+    if !path.exists() {
+        bail!("{}: no such file or folder", path.display());
+    }
+    let report = if path.is_file() {
+        let traj = Trajectory::read(path).with_context(|| format!("{} is not a trajectory file", path.display()))?;
+        let length: f64 =
+            traj.poses.windows(2).map(|w| (w[1].translation.vector - w[0].translation.vector).norm()).sum();
+        json!({"kind": "trajectory", "path": path, "poses": traj.len(), "path_length_m": length})
+    } else if slam_camera::kitti::is_kitti_layout(path) || slam_camera::folder::is_folder_layout(path) {
+        let seq = if slam_camera::kitti::is_kitti_layout(path) {
+            slam_camera::open_kitti(path)?
+        } else {
+            slam_camera::open_folder(path, None)?
+        };
+        let rig = *seq.rig();
+        let gt_length = seq
+            .ground_truth()
+            .map(|g| g.windows(2).map(|w| (w[1].translation.vector - w[0].translation.vector).norm()).sum::<f64>());
+        let colour = seq.frame(0).map(|f| f.left.is_colour()).unwrap_or(false);
+        json!({
+            "kind": seq.layout, "path": path, "frames": seq.len(), "description": seq.describe(),
+            "rig": rig, "colour": colour, "ground_truth_path_length_m": gt_length,
+        })
+    } else if slam_camera::middlebury::is_middlebury_layout(path) {
+        let pair = slam_camera::MiddleburyPair::open(path)?;
+        json!({
+            "kind": "Middlebury pair", "path": path, "width": pair.width(), "height": pair.height(),
+            "colour": pair.left.is_colour(), "ground_truth_left": pair.disparity_left_px.is_some(),
+            "ground_truth_right": pair.disparity_right_px.is_some(), "max_gt_disparity_px": pair.max_disparity_px(),
+            "rig": pair.rig,
+        })
+    } else {
+        bail!(
+            "{}: not a dataset slam-rs understands (KITTI: calib.txt + image_0/image_1 or image_l/image_r; stereo folder: left/ + right/; Middlebury: left/right images with disp_left)",
+            path.display()
+        );
+    };
+    if args.json {
+        crate::output::print_json(&report)
+    } else {
+        print_human(&report);
+        Ok(())
+    }
+}
+
+fn print_human(report: &serde_json::Value) {
+    if let Some(obj) = report.as_object() {
+        for (k, v) in obj {
+            println!("{k:>28}: {}", if let Some(s) = v.as_str() { s.to_string() } else { v.to_string() });
+        }
+    }
+}
