@@ -1,0 +1,318 @@
+//! Voxel-grid downsampling: one point per occupied voxel, in O(n) with a hashed grid.
+
+use nalgebra::{Matrix3, Point3, Vector3};
+
+use crate::error::{Error, Result};
+use crate::point_cloud::PointCloud;
+
+/// What point represents an occupied voxel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum VoxelMode {
+    /// The mean of the voxel's points: positions and colours averaged, normals averaged and
+    /// renormalised, covariances averaged; `pixels` keeps the first point's pixel.
+    #[default]
+    Centroid,
+    /// The first point (input order) that falls into the voxel, with all its attributes.
+    First,
+}
+
+/// Largest number of voxels along one axis (21 bits per axis in the packed key).
+const MAX_VOXELS_PER_AXIS: i64 = 1 << 21;
+const EMPTY: u64 = u64::MAX;
+
+/// Open-addressing hash map from packed voxel key to voxel id (linear probing).
+pub(crate) struct VoxelTable {
+    keys: Vec<u64>,
+    ids: Vec<u32>,
+    shift: u32,
+    mask: usize,
+}
+
+impl VoxelTable {
+    /// A table for up to `n` distinct keys (load factor <= 0.5).
+    pub(crate) fn with_capacity(n: usize) -> Self {
+        let cap = (2 * n.max(8)).next_power_of_two();
+        Self { keys: vec![EMPTY; cap], ids: vec![0; cap], shift: 64 - cap.trailing_zeros(), mask: cap - 1 }
+    }
+
+    /// The id stored for `key`, or `new_id` after inserting it; the flag says whether it was inserted.
+    #[inline]
+    pub(crate) fn get_or_insert(&mut self, key: u64, new_id: u32) -> (u32, bool) {
+        let mut slot = (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> self.shift) as usize;
+        loop {
+            slot &= self.mask;
+            let k = self.keys[slot];
+            if k == key {
+                return (self.ids[slot], false);
+            }
+            if k == EMPTY {
+                self.keys[slot] = key;
+                self.ids[slot] = new_id;
+                return (new_id, true);
+            }
+            slot += 1;
+        }
+    }
+}
+
+/// Integer voxel coordinates of the finite points and a packer that turns them into `u64` keys.
+pub(crate) struct VoxelKeyer {
+    inv_voxel: f32,
+    origin: [i64; 3],
+}
+
+impl VoxelKeyer {
+    /// Sets up keys for `positions` with voxel edge `voxel_m`; checks the grid fits 21 bits per axis.
+    pub(crate) fn new(positions: &[Point3<f32>], voxel_m: f32) -> Result<Option<Self>> {
+        if !(voxel_m.is_finite() && voxel_m > 0.0) {
+            return Err(Error::invalid(format!("voxel size must be a positive number of metres, got {voxel_m}")));
+        }
+        let Some(bbox) = crate::aabb::Aabb::from_points(positions) else {
+            return Ok(None);
+        };
+        let inv_voxel = 1.0 / voxel_m;
+        let lo = |v: f32| (f64::from(v) * f64::from(inv_voxel)).floor();
+        let origin = [lo(bbox.min.x), lo(bbox.min.y), lo(bbox.min.z)];
+        let top = [lo(bbox.max.x), lo(bbox.max.y), lo(bbox.max.z)];
+        for a in 0..3 {
+            if top[a] - origin[a] + 2.0 >= MAX_VOXELS_PER_AXIS as f64 {
+                return Err(Error::invalid(format!(
+                    "voxel size {voxel_m} m is too small for the cloud extent {:?} m: more than {MAX_VOXELS_PER_AXIS} voxels per axis; use a larger voxel or crop the cloud",
+                    bbox.extent()
+                )));
+            }
+        }
+        // One voxel of margin below so float rounding of p * inv never goes negative.
+        let origin = [origin[0] as i64 - 1, origin[1] as i64 - 1, origin[2] as i64 - 1];
+        Ok(Some(Self { inv_voxel, origin }))
+    }
+
+    /// Packed key of a finite point (`None` for non-finite points).
+    #[inline]
+    pub(crate) fn key(&self, p: &Point3<f32>) -> Option<u64> {
+        if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()) {
+            return None;
+        }
+        let c = |v: f32, o: i64| -> u64 {
+            let i = (v * self.inv_voxel).floor() as i64 - o;
+            i.clamp(0, MAX_VOXELS_PER_AXIS - 1) as u64
+        };
+        Some(c(p.x, self.origin[0]) << 42 | c(p.y, self.origin[1]) << 21 | c(p.z, self.origin[2]))
+    }
+}
+
+/// For each point, the id (0-based, in order of first appearance) of its voxel; `u32::MAX` for
+/// non-finite points. Also returns the number of occupied voxels.
+pub(crate) fn voxel_ids(positions: &[Point3<f32>], voxel_m: f32) -> Result<(Vec<u32>, usize)> {
+    let Some(keyer) = VoxelKeyer::new(positions, voxel_m)? else {
+        return Ok((vec![u32::MAX; positions.len()], 0));
+    };
+    let mut table = VoxelTable::with_capacity(positions.len());
+    let mut next = 0u32;
+    let ids = positions
+        .iter()
+        .map(|p| match keyer.key(p) {
+            Some(key) => {
+                let (id, inserted) = table.get_or_insert(key, next);
+                next += u32::from(inserted);
+                id
+            }
+            None => u32::MAX,
+        })
+        .collect();
+    Ok((ids, next as usize))
+}
+
+/// Downsamples `cloud` to one point per occupied cube of edge `voxel_m` metres.
+///
+/// Voxels are cubes `[i*voxel_m, (i+1)*voxel_m)` on each axis; output points are in the order
+/// their voxels are first hit. Non-finite points are skipped. See [`VoxelMode`] for how each
+/// attribute is merged.
+pub fn voxel_downsample(cloud: &PointCloud, voxel_m: f32, mode: VoxelMode) -> Result<PointCloud> {
+    cloud.validate()?;
+    let (ids, n_voxels) = voxel_ids(&cloud.positions, voxel_m)?;
+    match mode {
+        VoxelMode::First => {
+            let mut first = Vec::with_capacity(n_voxels);
+            let mut next = 0u32;
+            for (i, &id) in ids.iter().enumerate() {
+                if id == next {
+                    first.push(i);
+                    next += 1;
+                }
+            }
+            cloud.select(&first)
+        }
+        VoxelMode::Centroid => Ok(centroids(cloud, &ids, n_voxels)),
+    }
+}
+
+fn centroids(cloud: &PointCloud, ids: &[u32], n_voxels: usize) -> PointCloud {
+    let mut counts = vec![0u32; n_voxels];
+    let mut sums = vec![[0f64; 3]; n_voxels];
+    for (p, &id) in cloud.positions.iter().zip(ids) {
+        if let (Some(c), Some(s)) = (counts.get_mut(id as usize), sums.get_mut(id as usize)) {
+            *c += 1;
+            s[0] += f64::from(p.x);
+            s[1] += f64::from(p.y);
+            s[2] += f64::from(p.z);
+        }
+    }
+    let positions = sums
+        .iter()
+        .zip(&counts)
+        .map(|(s, &c)| {
+            let inv = 1.0 / f64::from(c.max(1));
+            Point3::new((s[0] * inv) as f32, (s[1] * inv) as f32, (s[2] * inv) as f32)
+        })
+        .collect();
+    let colors = cloud.colors.as_ref().map(|colors| {
+        let mut acc = vec![[0u32; 3]; n_voxels];
+        for (col, &id) in colors.iter().zip(ids) {
+            if let Some(a) = acc.get_mut(id as usize) {
+                for (sum, &c) in a.iter_mut().zip(col) {
+                    *sum += u32::from(c);
+                }
+            }
+        }
+        acc.iter()
+            .zip(&counts)
+            .map(|(a, &c)| {
+                let c = c.max(1);
+                // Rounded mean per channel.
+                a.map(|s| ((s + c / 2) / c).min(255) as u8)
+            })
+            .collect()
+    });
+    let normals = cloud.normals.as_ref().map(|normals| {
+        let mut acc = vec![Vector3::<f32>::zeros(); n_voxels];
+        let mut first = vec![None::<Vector3<f32>>; n_voxels];
+        for (n, &id) in normals.iter().zip(ids) {
+            if let (Some(a), Some(f)) = (acc.get_mut(id as usize), first.get_mut(id as usize)) {
+                *a += n;
+                f.get_or_insert(*n);
+            }
+        }
+        acc.iter()
+            .zip(first)
+            .map(|(a, f)| {
+                let norm = a.norm();
+                if norm > 1e-6 && norm.is_finite() { a / norm } else { f.unwrap_or_else(Vector3::zeros) }
+            })
+            .collect()
+    });
+    let covariances = cloud.covariances.as_ref().map(|covs| {
+        let mut acc = vec![Matrix3::<f32>::zeros(); n_voxels];
+        for (m, &id) in covs.iter().zip(ids) {
+            if let Some(a) = acc.get_mut(id as usize) {
+                *a += m;
+            }
+        }
+        acc.iter().zip(&counts).map(|(a, &c)| a / c.max(1) as f32).collect()
+    });
+    let pixels = cloud.pixels.as_ref().map(|pixels| {
+        let mut out = vec![0u32; n_voxels];
+        let mut next = 0u32;
+        for (&px, &id) in pixels.iter().zip(ids) {
+            if id == next {
+                if let Some(o) = out.get_mut(id as usize) {
+                    *o = px;
+                }
+                next += 1;
+            }
+        }
+        out
+    });
+    PointCloud { positions, colors, normals, covariances, pixels }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    fn random_cloud(n: usize, seed: u64) -> PointCloud {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let positions: Vec<Point3<f32>> = (0..n)
+            .map(|_| Point3::new(rng.random_range(-2.0..2.0), rng.random_range(-1.0..1.0), rng.random_range(0.5..3.0)))
+            .collect();
+        let colors = Some((0..n).map(|_| [rng.random(), rng.random(), rng.random()]).collect());
+        PointCloud { positions, colors, ..Default::default() }
+    }
+
+    /// Independent reference: voxel of each point by floor division, grouped in a BTreeMap.
+    fn reference(cloud: &PointCloud, voxel: f32) -> std::collections::BTreeMap<[i64; 3], Vec<usize>> {
+        let mut m = std::collections::BTreeMap::<[i64; 3], Vec<usize>>::new();
+        for (i, p) in cloud.positions.iter().enumerate() {
+            let k = [0, 1, 2].map(|a| (f64::from(p[a]) / f64::from(voxel)).floor() as i64);
+            m.entry(k).or_default().push(i);
+        }
+        m
+    }
+
+    #[test]
+    fn centroid_one_point_per_voxel_with_mean_position_and_colour() {
+        let cloud = random_cloud(20_000, 1);
+        let voxel = 0.25;
+        let out = voxel_downsample(&cloud, voxel, VoxelMode::Centroid).unwrap();
+        let truth = reference(&cloud, voxel);
+        assert_eq!(out.len(), truth.len());
+        let colors = out.colors.as_ref().unwrap();
+        let mut seen = std::collections::BTreeSet::new();
+        for (p, col) in out.positions.iter().zip(colors) {
+            // Locate the voxel through the reference members (centroid lies inside its voxel).
+            let k = [0, 1, 2].map(|a| (f64::from(p[a]) / f64::from(voxel)).floor() as i64);
+            let members = &truth[&k];
+            assert!(seen.insert(k), "voxel {k:?} produced twice");
+            let n = members.len() as f64;
+            for a in 0..3 {
+                let mean = members.iter().map(|&i| f64::from(cloud.positions[i][a])).sum::<f64>() / n;
+                assert!((f64::from(p[a]) - mean).abs() < 1e-5, "axis {a}: {} vs {mean}", p[a]);
+            }
+            for (ch, &got) in col.iter().enumerate() {
+                let mean = members.iter().map(|&i| f64::from(cloud.colors.as_ref().unwrap()[i][ch])).sum::<f64>() / n;
+                assert!((f64::from(got) - mean).abs() <= 0.5 + 1e-9, "channel {ch}: {got} vs {mean}");
+            }
+        }
+    }
+
+    #[test]
+    fn first_keeps_the_first_member_and_its_attributes() {
+        let mut cloud = random_cloud(5_000, 2);
+        cloud.normals = Some((0..cloud.len()).map(|i| Vector3::new(i as f32, 1.0, 0.0).normalize()).collect());
+        let voxel = 0.3;
+        let out = voxel_downsample(&cloud, voxel, VoxelMode::First).unwrap();
+        let truth = reference(&cloud, voxel);
+        assert_eq!(out.len(), truth.len());
+        let mut firsts: Vec<usize> = truth.values().map(|m| m[0]).collect();
+        firsts.sort_unstable();
+        assert_eq!(out, cloud.select(&firsts).unwrap());
+    }
+
+    #[test]
+    fn normals_averaged_and_renormalised() {
+        let positions = vec![Point3::new(0.01, 0.01, 0.01), Point3::new(0.02, 0.02, 0.02), Point3::new(5.0, 5.0, 5.0)];
+        let normals = Some(vec![Vector3::x(), Vector3::y(), Vector3::z()]);
+        let cloud = PointCloud { positions, normals, ..Default::default() };
+        let out = voxel_downsample(&cloud, 1.0, VoxelMode::Centroid).unwrap();
+        let n = out.normals.unwrap();
+        let s = std::f32::consts::FRAC_1_SQRT_2;
+        assert!((n[0] - Vector3::new(s, s, 0.0)).norm() < 1e-6);
+        assert!((n[1] - Vector3::z()).norm() < 1e-6);
+    }
+
+    #[test]
+    fn nan_skipped_bad_sizes_rejected() {
+        let mut cloud = random_cloud(100, 3);
+        // Shift every point into the voxel [0, 10)^3.
+        cloud.positions.iter_mut().for_each(|p| *p += Vector3::new(4.0, 3.0, 0.0));
+        cloud.positions[5].x = f32::NAN;
+        let out = voxel_downsample(&cloud, 10.0, VoxelMode::Centroid).unwrap();
+        assert_eq!(out.len(), 1);
+        assert!(out.positions[0].coords.iter().all(|v| v.is_finite()));
+        assert!(voxel_downsample(&cloud, 0.0, VoxelMode::First).is_err());
+        assert!(voxel_downsample(&cloud, f32::NAN, VoxelMode::First).is_err());
+        assert!(voxel_downsample(&cloud, 1e-7, VoxelMode::First).is_err(), "grid too fine");
+        assert!(voxel_downsample(&PointCloud::default(), 1.0, VoxelMode::First).unwrap().is_empty());
+    }
+}
