@@ -1,5 +1,27 @@
 //! Disparity from rectified stereo pairs by SAD block matching.
+//!
+//! [`Matcher`] turns a rectified pair into a [`DisparityImage`] of the left view: an incremental box-filter
+//! SAD over `window_size`² windows, vectorised over disparities (AVX2 / SSE2 / NEON, with a bit-identical
+//! scalar twin), rows split into bands across rayon threads, then texture, uniqueness, left-right and
+//! speckle validation and subpixel refinement. [`metrics`] scores a result against ground truth and
+//! [`output`] writes false-colour PNGs, PFMs and reads scaled ground truth.
 
 pub mod disparity_image;
+pub mod error;
+pub mod input;
+pub mod kernel;
+pub mod matcher;
+pub mod metrics;
+pub mod output;
+pub mod params;
+pub mod prefilter;
+pub mod speckle;
 
 pub use disparity_image::DisparityImage;
+pub use error::{Error, Result};
+pub use input::{GrayView, StereoInput};
+pub use kernel::SimdPath;
+pub use matcher::Matcher;
+pub use metrics::{DisparityMetrics, evaluate};
+pub use output::{colorize, load_scaled_disparity, write_disparity_pfm};
+pub use params::{MatcherParams, Prefilter, SpeckleFilter, Subpixel};

@@ -1,0 +1,232 @@
+//! The SAD cost kernels: column-sum update and sliding-window winner-take-all along one row.
+//!
+//! Costs are laid out per column `x` as `dp` lanes (`dp` = disparities rounded up to 16), lane `k`
+//! holding disparity `max_disparity - k`, so that the right-image pixels of one column are contiguous.
+//! Every path (scalar, SSE2, AVX2, NEON) returns bit-identical [`WtaResult`]s; the scalar path is the
+//! reference the tests compare the others with.
+
+mod scalar;
+#[cfg(target_arch = "x86_64")]
+mod x86;
+#[cfg(target_arch = "aarch64")]
+mod neon;
+
+/// Lanes per SIMD group: the disparity count is padded to a multiple of this.
+pub const LANES: usize = 16;
+
+/// The instruction set that computes the costs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SimdPath {
+    /// Portable Rust (u32 window sums), the reference.
+    Scalar,
+    /// x86-64 SSE2 (u16 sums).
+    Sse2,
+    /// x86-64 AVX2 (u16 sums).
+    Avx2,
+    /// aarch64 NEON (u16 sums).
+    Neon,
+}
+
+impl SimdPath {
+    /// The fastest path this CPU supports.
+    pub fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                return Self::Avx2;
+            }
+            if std::arch::is_x86_feature_detected!("sse2") {
+                return Self::Sse2;
+            }
+        }
+        #[cfg(target_arch = "aarch64")]
+        {
+            if std::arch::is_aarch64_feature_detected!("neon") {
+                return Self::Neon;
+            }
+        }
+        Self::Scalar
+    }
+
+    /// Whether this CPU can run the path.
+    pub fn is_available(self) -> bool {
+        match self {
+            Self::Scalar => true,
+            #[cfg(target_arch = "x86_64")]
+            Self::Sse2 => std::arch::is_x86_feature_detected!("sse2"),
+            #[cfg(target_arch = "x86_64")]
+            Self::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            #[cfg(target_arch = "aarch64")]
+            Self::Neon => std::arch::is_aarch64_feature_detected!("neon"),
+            #[allow(unreachable_patterns)]
+            _ => false,
+        }
+    }
+
+    /// Every path this CPU can run, scalar first.
+    pub fn available() -> Vec<Self> {
+        [Self::Scalar, Self::Sse2, Self::Avx2, Self::Neon].into_iter().filter(|p| p.is_available()).collect()
+    }
+}
+
+/// The winner of one column and what validation and refinement need from its cost curve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct WtaResult {
+    /// Winning lane (disparity = max_disparity - k): the lowest lane among equal minimal costs.
+    pub k: u16,
+    /// Whether no lane further than 1 from `k` costs below the uniqueness threshold.
+    pub unique: bool,
+    /// SAD of the winner.
+    pub cost: u32,
+    /// SAD of lane `k - 1` (disparity + 1); `u32::MAX` when outside the range.
+    pub cost_prev_lane: u32,
+    /// SAD of lane `k + 1` (disparity - 1); `u32::MAX` when outside the range.
+    pub cost_next_lane: u32,
+}
+
+/// Geometry shared by the kernels of one row.
+#[derive(Debug, Clone, Copy)]
+pub struct RowShape {
+    /// Padded lane count (multiple of [`LANES`]).
+    pub dp: usize,
+    /// Real disparity count (<= dp).
+    pub d_count: usize,
+    /// Window radius in pixels.
+    pub radius: usize,
+    /// Uniqueness ratio in percent (0 disables).
+    pub uniqueness_ratio: u32,
+}
+
+/// Largest cost any `u16` path may produce: 0xFFFF is reserved for padding lanes.
+pub const U16_MAX_COST: u32 = 0xFFFE;
+
+/// Uniqueness threshold: lanes with cost <= this (other than the winner and its neighbours) make the
+/// match ambiguous. `None` when nothing can be below it.
+pub fn uniqueness_threshold(best: u32, ratio: u32) -> Option<u32> {
+    if ratio == 0 || best == 0 {
+        return None;
+    }
+    // cost * (100 - ratio) < best * 100  <=>  cost <= ceil(best * 100 / (100 - ratio)) - 1
+    let den = u64::from(100 - ratio);
+    let t = (u64::from(best) * 100).div_ceil(den) - 1;
+    Some(t.min(u64::from(u32::MAX)) as u32)
+}
+
+/// Adds `|l_add[i] - r_add[i + k]|` (minus `|l_sub[i] - r_sub[i + k]|`) to `colsum[i * dp + k]` for every column
+/// `i` of `l_add` and lane `k < dp`.
+pub fn update_colsums(
+    path: SimdPath,
+    colsum: &mut [u16],
+    dp: usize,
+    l_add: &[u8],
+    r_add: &[u8],
+    sub: Option<(&[u8], &[u8])>,
+) {
+    let n = l_add.len();
+    let shapes_ok = dp % LANES == 0
+        && colsum.len() >= n * dp
+        && r_add.len() + 1 >= n + dp
+        && sub.is_none_or(|(l, r)| l.len() >= n && r.len() + 1 >= n + dp);
+    if !shapes_ok || n == 0 {
+        scalar::update_colsums(colsum, dp, l_add, r_add, sub);
+        return;
+    }
+    match path {
+        #[cfg(target_arch = "x86_64")]
+        SimdPath::Avx2 if path.is_available() => {
+            // SAFETY: AVX2 is available (checked above) and the slice lengths were checked in `shapes_ok`.
+            unsafe { x86::update_colsums_avx2(colsum, dp, l_add, r_add, sub) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        SimdPath::Sse2 if path.is_available() => {
+            // SAFETY: SSE2 is available (checked above) and the slice lengths were checked in `shapes_ok`.
+            unsafe { x86::update_colsums_sse2(colsum, dp, l_add, r_add, sub) }
+        }
+        #[cfg(target_arch = "aarch64")]
+        SimdPath::Neon if path.is_available() => {
+            // SAFETY: NEON is available (checked above) and the slice lengths were checked in `shapes_ok`.
+            unsafe { neon::update_colsums_neon(colsum, dp, l_add, r_add, sub) }
+        }
+        _ => scalar::update_colsums(colsum, dp, l_add, r_add, sub),
+    }
+}
+
+/// Slides the window along the row: output `i` sums columns `i ..= i + 2 radius` of `colsum`, then picks
+/// the winner. `sums` is scratch of `dp` lanes; `max_cost` is the largest cost the window can reach,
+/// which decides whether the `u16` SIMD paths may run.
+pub fn row_wta(
+    path: SimdPath,
+    shape: RowShape,
+    colsum: &[u16],
+    max_cost: u32,
+    sums: &mut Vec<u32>,
+    sums16: &mut Vec<u16>,
+    out: &mut [WtaResult],
+) {
+    let n = out.len();
+    let ok = shape.dp % LANES == 0
+        && shape.d_count >= 1
+        && shape.d_count <= shape.dp
+        && colsum.len() >= (n + 2 * shape.radius) * shape.dp;
+    if !ok || n == 0 {
+        if colsum.len() >= (n + 2 * shape.radius) * shape.dp && shape.d_count <= shape.dp {
+            scalar::row_wta(shape, colsum, sums, out);
+        }
+        return;
+    }
+    let simd_ok = max_cost <= U16_MAX_COST;
+    sums16.clear();
+    sums16.resize(shape.dp, 0);
+    match path {
+        #[cfg(target_arch = "x86_64")]
+        SimdPath::Avx2 if simd_ok && path.is_available() => {
+            // SAFETY: AVX2 is available, lengths were checked in `ok`, sums16 has dp lanes.
+            unsafe { x86::row_wta_avx2(shape, colsum, sums16, out) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        SimdPath::Sse2 if simd_ok && path.is_available() => {
+            // SAFETY: SSE2 is available, lengths were checked in `ok`, sums16 has dp lanes.
+            unsafe { x86::row_wta_sse2(shape, colsum, sums16, out) }
+        }
+        #[cfg(target_arch = "aarch64")]
+        SimdPath::Neon if simd_ok && path.is_available() => {
+            // SAFETY: NEON is available, lengths were checked in `ok`, sums16 has dp lanes.
+            unsafe { neon::row_wta_neon(shape, colsum, sums16, out) }
+        }
+        _ => scalar::row_wta(shape, colsum, sums, out),
+    }
+}
+
+/// Fills the fields after the winner from a lane's `u16` costs (shared by the SIMD paths).
+#[allow(dead_code)]
+pub(crate) fn finish_u16(shape: RowShape, costs: &[u16], k: usize) -> WtaResult {
+    let best = u32::from(costs.get(k).copied().unwrap_or(u16::MAX));
+    let lane = |j: Option<usize>| match j {
+        Some(j) if j < shape.d_count => u32::from(costs.get(j).copied().unwrap_or(u16::MAX)),
+        _ => u32::MAX,
+    };
+    WtaResult {
+        k: k as u16,
+        unique: true,
+        cost: best,
+        cost_prev_lane: lane(k.checked_sub(1)),
+        cost_next_lane: lane(Some(k + 1)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn uniqueness_threshold_matches_its_definition() {
+        // ratio 15: cost * 85 < best * 100.
+        for best in [1u32, 7, 100, 1000, 40000] {
+            let t = uniqueness_threshold(best, 15).unwrap();
+            assert!(u64::from(t) * 85 < u64::from(best) * 100);
+            assert!(u64::from(t + 1) * 85 >= u64::from(best) * 100);
+        }
+        assert_eq!(uniqueness_threshold(0, 15), None);
+        assert_eq!(uniqueness_threshold(10, 0), None);
+    }
+}

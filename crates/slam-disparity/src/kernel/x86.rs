@@ -1,0 +1,266 @@
+//! SSE2 and AVX2 kernels (u16 costs, 16 disparity lanes per group).
+
+use std::arch::x86_64::*;
+
+use super::{LANES, RowShape, WtaResult, finish_u16, uniqueness_threshold};
+
+/// `|a - b|` of unsigned bytes.
+#[inline(always)]
+fn absdiff_u8(a: __m128i) -> impl Fn(__m128i) -> __m128i {
+    // SAFETY: SSE2 is part of the x86-64 baseline.
+    move |b| unsafe { _mm_or_si128(_mm_subs_epu8(a, b), _mm_subs_epu8(b, a)) }
+}
+
+/// # Safety
+/// AVX2 must be available; `colsum` holds `l_add.len() * dp` lanes, `r_add` (and `sub`'s right row) at least
+/// `l_add.len() + dp - 1` bytes, `sub`'s left row at least `l_add.len()`, `dp` a multiple of 16.
+#[target_feature(enable = "avx2")]
+pub unsafe fn update_colsums_avx2(colsum: &mut [u16], dp: usize, l_add: &[u8], r_add: &[u8], sub: Option<(&[u8], &[u8])>) {
+    let cs = colsum.as_mut_ptr();
+    for (i, &la) in l_add.iter().enumerate() {
+        let lav = _mm_set1_epi8(la as i8);
+        let ad = absdiff_u8(lav);
+        // SAFETY: column i has dp lanes inside colsum, r_add has i + dp bytes (caller contract).
+        unsafe {
+            let c0 = cs.add(i * dp);
+            let ra = r_add.as_ptr().add(i);
+            match sub {
+                Some((ls, rs)) => {
+                    let lsv = _mm_set1_epi8(*ls.get_unchecked(i) as i8);
+                    let sd = absdiff_u8(lsv);
+                    let rsp = rs.as_ptr().add(i);
+                    for g in (0..dp).step_by(LANES) {
+                        let a = _mm256_cvtepu8_epi16(ad(_mm_loadu_si128(ra.add(g) as *const __m128i)));
+                        let s = _mm256_cvtepu8_epi16(sd(_mm_loadu_si128(rsp.add(g) as *const __m128i)));
+                        let p = c0.add(g) as *mut __m256i;
+                        let c = _mm256_loadu_si256(p);
+                        _mm256_storeu_si256(p, _mm256_sub_epi16(_mm256_add_epi16(c, a), s));
+                    }
+                }
+                None => {
+                    for g in (0..dp).step_by(LANES) {
+                        let a = _mm256_cvtepu8_epi16(ad(_mm_loadu_si128(ra.add(g) as *const __m128i)));
+                        let p = c0.add(g) as *mut __m256i;
+                        _mm256_storeu_si256(p, _mm256_add_epi16(_mm256_loadu_si256(p), a));
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// # Safety
+/// SSE2 must be available; same slice contract as [`update_colsums_avx2`].
+#[target_feature(enable = "sse2")]
+pub unsafe fn update_colsums_sse2(colsum: &mut [u16], dp: usize, l_add: &[u8], r_add: &[u8], sub: Option<(&[u8], &[u8])>) {
+    let cs = colsum.as_mut_ptr();
+    let zero = _mm_setzero_si128();
+    for (i, &la) in l_add.iter().enumerate() {
+        let ad = absdiff_u8(_mm_set1_epi8(la as i8));
+        // SAFETY: column i has dp lanes inside colsum, r_add has i + dp bytes (caller contract).
+        unsafe {
+            let c0 = cs.add(i * dp);
+            let ra = r_add.as_ptr().add(i);
+            let sub_rows = sub.map(|(ls, rs)| (absdiff_u8(_mm_set1_epi8(*ls.get_unchecked(i) as i8)), rs.as_ptr().add(i)));
+            for g in (0..dp).step_by(LANES) {
+                let a = ad(_mm_loadu_si128(ra.add(g) as *const __m128i));
+                let plo = c0.add(g) as *mut __m128i;
+                let phi = c0.add(g + 8) as *mut __m128i;
+                let mut lo = _mm_add_epi16(_mm_loadu_si128(plo), _mm_unpacklo_epi8(a, zero));
+                let mut hi = _mm_add_epi16(_mm_loadu_si128(phi), _mm_unpackhi_epi8(a, zero));
+                if let Some((sd, rsp)) = &sub_rows {
+                    let s = sd(_mm_loadu_si128(rsp.add(g) as *const __m128i));
+                    lo = _mm_sub_epi16(lo, _mm_unpacklo_epi8(s, zero));
+                    hi = _mm_sub_epi16(hi, _mm_unpackhi_epi8(s, zero));
+                }
+                _mm_storeu_si128(plo, lo);
+                _mm_storeu_si128(phi, hi);
+            }
+        }
+    }
+}
+
+/// Lane mask of the padded group: 0xFFFF in lanes >= d_count so padding never wins.
+fn pad_mask(shape: RowShape) -> [u16; LANES] {
+    let mut m = [0u16; LANES];
+    let last = shape.dp - LANES;
+    for (j, v) in m.iter_mut().enumerate() {
+        if last + j >= shape.d_count {
+            *v = u16::MAX;
+        }
+    }
+    m
+}
+
+/// Uniqueness of the winner `k` given the number of lanes (all, masked) at or below the threshold.
+fn unique_from_count(shape: RowShape, costs: &[u16], k: usize, t: u32, count: u32) -> bool {
+    let mut near = 0u32;
+    for j in k.saturating_sub(1)..=(k + 1).min(shape.d_count - 1) {
+        if costs.get(j).is_some_and(|&c| u32::from(c) <= t) {
+            near += 1;
+        }
+    }
+    count <= near
+}
+
+/// # Safety
+/// AVX2 must be available; `colsum` holds `(out.len() + 2 radius) * dp` lanes, `sums` holds `dp` lanes,
+/// `dp` is a multiple of 16 and `1 <= d_count <= dp`; every cost fits `u16` below 0xFFFF.
+#[target_feature(enable = "avx2")]
+pub unsafe fn row_wta_avx2(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut [WtaResult]) {
+    let (dp, w) = (shape.dp, 2 * shape.radius + 1);
+    let groups = dp / LANES;
+    let cs = colsum.as_ptr();
+    let sp = sums.as_mut_ptr();
+    let maskarr = pad_mask(shape);
+    // SAFETY: every pointer below stays inside colsum (columns < out.len() + 2 radius) or sums (dp lanes).
+    unsafe {
+        let mask = _mm256_loadu_si256(maskarr.as_ptr() as *const __m256i);
+        for c in 0..w {
+            for g in 0..groups {
+                let p = sp.add(g * LANES) as *mut __m256i;
+                let v = _mm256_loadu_si256(cs.add(c * dp + g * LANES) as *const __m256i);
+                _mm256_storeu_si256(p, _mm256_add_epi16(_mm256_loadu_si256(p), v));
+            }
+        }
+        for (i, o) in out.iter_mut().enumerate() {
+            let mut minv = _mm256_set1_epi16(-1);
+            let enter = cs.add((i + w - 1) * dp);
+            let leave = cs.add(i.saturating_sub(1) * dp);
+            for g in 0..groups {
+                let p = sp.add(g * LANES) as *mut __m256i;
+                let mut s = _mm256_loadu_si256(p);
+                if i > 0 {
+                    let a = _mm256_loadu_si256(enter.add(g * LANES) as *const __m256i);
+                    let b = _mm256_loadu_si256(leave.add(g * LANES) as *const __m256i);
+                    s = _mm256_sub_epi16(_mm256_add_epi16(s, a), b);
+                    _mm256_storeu_si256(p, s);
+                }
+                // The last group may hold padding lanes: the mask keeps them from winning.
+                if g == groups - 1 {
+                    s = _mm256_or_si256(s, mask);
+                }
+                minv = _mm256_min_epu16(minv, s);
+            }
+            let minv_real = minv;
+            let m128 = _mm_min_epu16(_mm256_castsi256_si128(minv_real), _mm256_extracti128_si256(minv_real, 1));
+            let best = (_mm_cvtsi128_si32(_mm_minpos_epu16(m128)) & 0xFFFF) as u16;
+            let bv = _mm256_set1_epi16(best as i16);
+            let mut k = 0usize;
+            for g in 0..groups {
+                let mut v = _mm256_loadu_si256(sp.add(g * LANES) as *const __m256i);
+                if g == groups - 1 {
+                    v = _mm256_or_si256(v, mask);
+                }
+                let bits = _mm256_movemask_epi8(_mm256_cmpeq_epi16(v, bv)) as u32;
+                if bits != 0 {
+                    k = g * LANES + (bits.trailing_zeros() / 2) as usize;
+                    break;
+                }
+            }
+            let costs = std::slice::from_raw_parts(sp as *const u16, dp);
+            let mut r = finish_u16(shape, costs, k);
+            if let Some(t) = uniqueness_threshold(r.cost, shape.uniqueness_ratio) {
+                let tv = _mm256_set1_epi16(t.min(0xFFFE) as u16 as i16);
+                let zero = _mm256_setzero_si256();
+                let mut count = 0u32;
+                for g in 0..groups {
+                    let mut v = _mm256_loadu_si256(sp.add(g * LANES) as *const __m256i);
+                    if g == groups - 1 {
+                        v = _mm256_or_si256(v, mask);
+                    }
+                    let le = _mm256_cmpeq_epi16(_mm256_subs_epu16(v, tv), zero);
+                    count += (_mm256_movemask_epi8(le) as u32).count_ones() / 2;
+                }
+                r.unique = unique_from_count(shape, costs, k, t, count);
+            }
+            *o = r;
+        }
+    }
+}
+
+/// Unsigned 16-bit minimum with SSE2 only.
+#[inline(always)]
+fn min_epu16_sse2(a: __m128i, b: __m128i) -> __m128i {
+    // SAFETY: SSE2 is part of the x86-64 baseline.
+    unsafe { _mm_sub_epi16(a, _mm_subs_epu16(a, b)) }
+}
+
+/// # Safety
+/// SSE2 must be available; same contract as [`row_wta_avx2`].
+#[target_feature(enable = "sse2")]
+pub unsafe fn row_wta_sse2(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut [WtaResult]) {
+    let (dp, w) = (shape.dp, 2 * shape.radius + 1);
+    let vecs = dp / 8;
+    let cs = colsum.as_ptr();
+    let sp = sums.as_mut_ptr();
+    let maskarr = pad_mask(shape);
+    // SAFETY: every pointer below stays inside colsum (columns < out.len() + 2 radius) or sums (dp lanes).
+    unsafe {
+        let mask_lo = _mm_loadu_si128(maskarr.as_ptr() as *const __m128i);
+        let mask_hi = _mm_loadu_si128(maskarr.as_ptr().add(8) as *const __m128i);
+        let masked = |v: usize, x: __m128i| {
+            if v == vecs - 2 {
+                _mm_or_si128(x, mask_lo)
+            } else if v == vecs - 1 {
+                _mm_or_si128(x, mask_hi)
+            } else {
+                x
+            }
+        };
+        for c in 0..w {
+            for v in 0..vecs {
+                let p = sp.add(v * 8) as *mut __m128i;
+                let a = _mm_loadu_si128(cs.add(c * dp + v * 8) as *const __m128i);
+                _mm_storeu_si128(p, _mm_add_epi16(_mm_loadu_si128(p), a));
+            }
+        }
+        for (i, o) in out.iter_mut().enumerate() {
+            let mut minv = _mm_set1_epi16(-1);
+            if i > 0 {
+                let enter = cs.add((i + w - 1) * dp);
+                let leave = cs.add((i - 1) * dp);
+                for v in 0..vecs {
+                    let p = sp.add(v * 8) as *mut __m128i;
+                    let a = _mm_loadu_si128(enter.add(v * 8) as *const __m128i);
+                    let b = _mm_loadu_si128(leave.add(v * 8) as *const __m128i);
+                    let s = _mm_sub_epi16(_mm_add_epi16(_mm_loadu_si128(p), a), b);
+                    _mm_storeu_si128(p, s);
+                    minv = min_epu16_sse2(minv, masked(v, s));
+                }
+            } else {
+                for v in 0..vecs {
+                    minv = min_epu16_sse2(minv, masked(v, _mm_loadu_si128(sp.add(v * 8) as *const __m128i)));
+                }
+            }
+            let m = min_epu16_sse2(minv, _mm_shuffle_epi32(minv, 0b01_00_11_10));
+            let m = min_epu16_sse2(m, _mm_shuffle_epi32(m, 0b10_11_00_01));
+            let m = min_epu16_sse2(m, _mm_shufflelo_epi16(m, 0b10_11_00_01));
+            let best = (_mm_cvtsi128_si32(m) & 0xFFFF) as u16;
+            let bv = _mm_set1_epi16(best as i16);
+            let mut k = 0usize;
+            for v in 0..vecs {
+                let x = masked(v, _mm_loadu_si128(sp.add(v * 8) as *const __m128i));
+                let bits = _mm_movemask_epi8(_mm_cmpeq_epi16(x, bv)) as u32;
+                if bits != 0 {
+                    k = v * 8 + (bits.trailing_zeros() / 2) as usize;
+                    break;
+                }
+            }
+            let costs = std::slice::from_raw_parts(sp as *const u16, dp);
+            let mut r = finish_u16(shape, costs, k);
+            if let Some(t) = uniqueness_threshold(r.cost, shape.uniqueness_ratio) {
+                let tv = _mm_set1_epi16(t.min(0xFFFE) as u16 as i16);
+                let zero = _mm_setzero_si128();
+                let mut count = 0u32;
+                for v in 0..vecs {
+                    let x = masked(v, _mm_loadu_si128(sp.add(v * 8) as *const __m128i));
+                    let le = _mm_cmpeq_epi16(_mm_subs_epu16(x, tv), zero);
+                    count += (_mm_movemask_epi8(le) as u32).count_ones() / 2;
+                }
+                r.unique = unique_from_count(shape, costs, k, t, count);
+            }
+            *o = r;
+        }
+    }
+}

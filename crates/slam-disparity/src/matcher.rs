@@ -1,0 +1,432 @@
+//! The block matcher: prefilter, banded incremental SAD, winner-take-all, validation, refinement.
+
+use rayon::prelude::*;
+
+use crate::disparity_image::DisparityImage;
+use crate::error::{Error, Result};
+use crate::input::{GrayView, StereoInput};
+use crate::kernel::{self, LANES, RowShape, SimdPath, WtaResult};
+use crate::params::{MatcherParams, Prefilter, Subpixel};
+use crate::prefilter;
+use crate::speckle::{SpeckleScratch, filter_speckles};
+
+/// Per-band scratch, reused across frames.
+#[derive(Debug, Default)]
+struct BandScratch {
+    colsum: Vec<u16>,
+    tex_colsum: Vec<u32>,
+    r_add: Vec<u8>,
+    r_sub: Vec<u8>,
+    sums: Vec<u32>,
+    sums16: Vec<u16>,
+    wta: Vec<WtaResult>,
+    right_cost: Vec<u32>,
+    right_d: Vec<i32>,
+}
+
+/// Where the valid output lies for one image size.
+#[derive(Debug, Clone, Copy)]
+struct Geometry {
+    width: usize,
+    height: usize,
+    radius: usize,
+    /// Largest disparity (lane 0).
+    max_d: i32,
+    /// First and one-past-last column with the full disparity range inside the right image.
+    x_lo: usize,
+    x_hi: usize,
+    shape: RowShape,
+    max_cost: u32,
+}
+
+impl Geometry {
+    fn n_cols(&self) -> usize {
+        self.x_hi - self.x_lo + 2 * self.radius
+    }
+}
+
+/// A SAD block matcher that owns its buffers: build once, call [`Matcher::compute`] per frame.
+#[derive(Debug)]
+pub struct Matcher {
+    params: MatcherParams,
+    path: SimdPath,
+    left_luma: Vec<u8>,
+    right_luma: Vec<u8>,
+    left_pre: Vec<u8>,
+    right_pre: Vec<u8>,
+    integral: Vec<u32>,
+    texture: Vec<u8>,
+    bands: Vec<BandScratch>,
+    cost: Vec<u32>,
+    right_disparity: Vec<f32>,
+    speckle: SpeckleScratch,
+    last_size: (u32, u32),
+}
+
+impl Matcher {
+    /// A matcher with validated parameters, using the fastest kernel this CPU supports.
+    pub fn new(params: MatcherParams) -> Result<Self> {
+        params.validate()?;
+        Ok(Self {
+            params,
+            path: SimdPath::detect(),
+            left_luma: Vec::new(),
+            right_luma: Vec::new(),
+            left_pre: Vec::new(),
+            right_pre: Vec::new(),
+            integral: Vec::new(),
+            texture: Vec::new(),
+            bands: Vec::new(),
+            cost: Vec::new(),
+            right_disparity: Vec::new(),
+            speckle: SpeckleScratch::default(),
+            last_size: (0, 0),
+        })
+    }
+
+    /// Forces a kernel (tests and benchmarks); paths this CPU lacks fall back to scalar at run time.
+    pub fn with_path(mut self, path: SimdPath) -> Self {
+        self.path = path;
+        self
+    }
+
+    /// The kernel in use.
+    pub fn path(&self) -> SimdPath {
+        self.path
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &MatcherParams {
+        &self.params
+    }
+
+    /// Whether the window sums fit `u16` (then the SIMD kernels run; else the u32 scalar kernel).
+    pub fn uses_u16_costs(&self) -> bool {
+        let m = self.params.window_size;
+        self.params.prefilter.max_pixel_difference() * m * m <= kernel::U16_MAX_COST
+    }
+
+    /// Disparity of the left image, NaN where invalid.
+    pub fn compute<I: StereoInput + ?Sized>(&mut self, left: &I, right: &I) -> Result<DisparityImage> {
+        let mut out = DisparityImage::new_invalid(0, 0);
+        self.compute_into(left, right, &mut out)?;
+        Ok(out)
+    }
+
+    /// Like [`Matcher::compute`], writing into `out` (its allocation is reused).
+    pub fn compute_into<I: StereoInput + ?Sized>(
+        &mut self,
+        left: &I,
+        right: &I,
+        out: &mut DisparityImage,
+    ) -> Result<()> {
+        let (w, h) = (left.width(), left.height());
+        if w != right.width() || h != right.height() {
+            return Err(Error::SizeMismatch {
+                what: "left/right images",
+                left_w: w,
+                left_h: h,
+                right_w: right.width(),
+                right_h: right.height(),
+            });
+        }
+        if w == 0 || h == 0 {
+            return Err(Error::EmptyImage { what: "left", width: w, height: h });
+        }
+        let geo = self.geometry(w, h)?;
+        let mut left_luma = std::mem::take(&mut self.left_luma);
+        let mut right_luma = std::mem::take(&mut self.right_luma);
+        let result = (|| {
+            let lv = left.gray_view(&mut left_luma)?;
+            let rv = right.gray_view(&mut right_luma)?;
+            self.run(&lv, &rv, geo, out);
+            Ok(())
+        })();
+        self.left_luma = left_luma;
+        self.right_luma = right_luma;
+        result
+    }
+
+    /// Best SAD of every pixel of the last computed frame (row-major, `u32::MAX` where no match was
+    /// computed): a per-pixel cost, lower is more confident.
+    pub fn last_cost(&self) -> &[u32] {
+        &self.cost
+    }
+
+    /// Disparity of the right view from the last frame: each right pixel takes the disparity of the
+    /// lowest-cost left winner that maps onto it (NaN where none does). Unvalidated.
+    pub fn last_right_disparity(&self) -> DisparityImage {
+        DisparityImage { width: self.last_size.0, height: self.last_size.1, data_px: self.right_disparity.clone() }
+    }
+
+    fn geometry(&self, w: u32, h: u32) -> Result<Geometry> {
+        let p = &self.params;
+        let m = p.window_size;
+        let radius = (m / 2) as usize;
+        let max_d = p.max_disparity();
+        let too_wide = |what| Error::RangeTooWide {
+            what,
+            width: w,
+            height: h,
+            window_size: m,
+            min_disparity: p.min_disparity,
+            max_disparity: max_d,
+        };
+        if m > w || m > h {
+            return Err(too_wide("window larger than the image"));
+        }
+        let x_lo = radius as i64 + i64::from(max_d.max(0));
+        let x_hi = i64::from(w) - radius as i64 + i64::from(p.min_disparity.min(0));
+        if x_lo >= x_hi {
+            return Err(too_wide("disparity range wider than the image"));
+        }
+        let d_count = p.num_disparities as usize;
+        let dp = d_count.div_ceil(LANES) * LANES;
+        Ok(Geometry {
+            width: w as usize,
+            height: h as usize,
+            radius,
+            max_d,
+            x_lo: x_lo as usize,
+            x_hi: x_hi as usize,
+            shape: RowShape { dp, d_count, radius, uniqueness_ratio: p.uniqueness_ratio },
+            max_cost: p.prefilter.max_pixel_difference() * m * m,
+        })
+    }
+
+    fn run(&mut self, left: &GrayView<'_>, right: &GrayView<'_>, geo: Geometry, out: &mut DisparityImage) {
+        let p = self.params;
+        let (w, h) = (geo.width, geo.height);
+        let (lv, rv) = match p.prefilter {
+            Prefilter::None => (*left, *right),
+            Prefilter::XSobel { cap } => {
+                prefilter::xsobel_clipped(left, cap, &mut self.left_pre);
+                prefilter::xsobel_clipped(right, cap, &mut self.right_pre);
+                (view(&self.left_pre, w, h), view(&self.right_pre, w, h))
+            }
+            Prefilter::NormalizedResponse { cap } => {
+                prefilter::normalized_response(left, cap, &mut self.integral, &mut self.left_pre);
+                prefilter::normalized_response(right, cap, &mut self.integral, &mut self.right_pre);
+                (view(&self.left_pre, w, h), view(&self.right_pre, w, h))
+            }
+        };
+        let texture = if p.texture_threshold > 0 {
+            let cap = match p.prefilter {
+                Prefilter::XSobel { cap } => cap,
+                _ => 31,
+            };
+            prefilter::texture_magnitude(left, cap, &mut self.texture);
+            Some(&self.texture[..])
+        } else {
+            None
+        };
+
+        out.width = w as u32;
+        out.height = h as u32;
+        out.data_px.clear();
+        out.data_px.resize(w * h, f32::NAN);
+        self.cost.clear();
+        self.cost.resize(w * h, u32::MAX);
+        self.right_disparity.clear();
+        self.right_disparity.resize(w * h, f32::NAN);
+        self.last_size = (w as u32, h as u32);
+
+        let n_bands = rayon::current_num_threads().clamp(1, h);
+        if self.bands.len() < n_bands {
+            self.bands.resize_with(n_bands, BandScratch::default);
+        }
+        let band_rows = h.div_ceil(n_bands);
+        let chunk = band_rows * w;
+        let path = self.path;
+        out.data_px
+            .par_chunks_mut(chunk)
+            .zip(self.cost.par_chunks_mut(chunk))
+            .zip(self.right_disparity.par_chunks_mut(chunk))
+            .zip(self.bands.par_iter_mut())
+            .enumerate()
+            .for_each(|(b, (((disp, cost), rdisp), scratch))| {
+                let y0 = b * band_rows;
+                let band = Band { geo, params: &p, path, left: &lv, right: &rv, texture };
+                band.process(y0, y0 + disp.len() / w, scratch, disp, cost, rdisp);
+            });
+
+        if let Some(s) = p.speckle {
+            filter_speckles(&mut out.data_px, w, h, s.max_size, s.max_diff_px, &mut self.speckle);
+        }
+    }
+}
+
+fn view(data: &[u8], w: usize, h: usize) -> GrayView<'_> {
+    GrayView { data, width: w as u32, height: h as u32, stride: w }
+}
+
+/// One horizontal band of output rows.
+struct Band<'a> {
+    geo: Geometry,
+    params: &'a MatcherParams,
+    path: SimdPath,
+    left: &'a GrayView<'a>,
+    right: &'a GrayView<'a>,
+    texture: Option<&'a [u8]>,
+}
+
+impl Band<'_> {
+    /// Right row `y` as seen by the lanes: `out[j]` = right pixel `x_lo - radius + j - max_d`, clamped.
+    fn padded_right_row(&self, y: usize, out: &mut Vec<u8>) {
+        let g = &self.geo;
+        let row = self.right.row(y);
+        let n = g.n_cols() + g.shape.dp - 1;
+        let start = g.x_lo as i64 - g.radius as i64 - i64::from(g.max_d);
+        out.clear();
+        out.extend((0..n as i64).map(|j| {
+            let x = (start + j).clamp(0, g.width as i64 - 1) as usize;
+            row.get(x).copied().unwrap_or(0)
+        }));
+    }
+
+    /// Adds row `y_add` (and removes row `y_sub`) to the column sums.
+    fn update_rows(&self, s: &mut BandScratch, y_add: usize, y_sub: Option<usize>) {
+        let g = &self.geo;
+        let c0 = g.x_lo - g.radius;
+        let n = g.n_cols();
+        let mut r_add = std::mem::take(&mut s.r_add);
+        let mut r_sub = std::mem::take(&mut s.r_sub);
+        self.padded_right_row(y_add, &mut r_add);
+        let l_add = self.left.row(y_add).get(c0..c0 + n).unwrap_or(&[]);
+        let sub = match y_sub {
+            Some(ys) => {
+                self.padded_right_row(ys, &mut r_sub);
+                Some((self.left.row(ys).get(c0..c0 + n).unwrap_or(&[]), &r_sub[..]))
+            }
+            None => None,
+        };
+        kernel::update_colsums(self.path, &mut s.colsum, g.shape.dp, l_add, &r_add, sub);
+        if let Some(tex) = self.texture {
+            let row = |y: usize| tex.get(y * g.width + c0..y * g.width + c0 + n).unwrap_or(&[]);
+            for (c, &v) in s.tex_colsum.iter_mut().zip(row(y_add)) {
+                *c += u32::from(v);
+            }
+            if let Some(ys) = y_sub {
+                for (c, &v) in s.tex_colsum.iter_mut().zip(row(ys)) {
+                    *c -= u32::from(v);
+                }
+            }
+        }
+        s.r_add = r_add;
+        s.r_sub = r_sub;
+    }
+
+    fn process(
+        &self,
+        y0: usize,
+        y1: usize,
+        s: &mut BandScratch,
+        disp: &mut [f32],
+        cost: &mut [u32],
+        rdisp: &mut [f32],
+    ) {
+        let g = self.geo;
+        let (w, r) = (g.width, g.radius);
+        let ys = y0.max(r);
+        let ye = y1.min(g.height - r);
+        if ys >= ye {
+            return;
+        }
+        let n = g.n_cols();
+        s.colsum.clear();
+        s.colsum.resize(n * g.shape.dp, 0);
+        s.tex_colsum.clear();
+        s.tex_colsum.resize(n, 0);
+        s.wta.clear();
+        s.wta.resize(g.x_hi - g.x_lo, WtaResult::default());
+        s.right_cost.resize(w, u32::MAX);
+        s.right_d.resize(w, i32::MIN);
+        for yy in ys - r..=ys + r {
+            self.update_rows(s, yy, None);
+        }
+        for y in ys..ye {
+            if y > ys {
+                self.update_rows(s, y + r, Some(y - r - 1));
+            }
+            let mut wta = std::mem::take(&mut s.wta);
+            kernel::row_wta(self.path, g.shape, &s.colsum, g.max_cost, &mut s.sums, &mut s.sums16, &mut wta);
+            let o = (y - y0) * w;
+            if let (Some(d_row), Some(c_row), Some(r_row)) =
+                (disp.get_mut(o..o + w), cost.get_mut(o..o + w), rdisp.get_mut(o..o + w))
+            {
+                self.finish_row(s, &wta, d_row, c_row, r_row);
+            }
+            s.wta = wta;
+        }
+    }
+
+    /// Validation and refinement of one row of winners.
+    fn finish_row(&self, s: &mut BandScratch, wta: &[WtaResult], d_row: &mut [f32], c_row: &mut [u32], r_row: &mut [f32]) {
+        let g = self.geo;
+        let p = self.params;
+        let m = 2 * g.radius + 1;
+        s.right_cost.fill(u32::MAX);
+        s.right_d.fill(i32::MIN);
+        for (i, res) in wta.iter().enumerate() {
+            let d = g.max_d - i32::from(res.k);
+            let xr = (g.x_lo + i) as i64 - i64::from(d);
+            if let Some(xr) = usize::try_from(xr).ok().filter(|&v| v < g.width)
+                && res.cost < s.right_cost[xr]
+            {
+                s.right_cost[xr] = res.cost;
+                s.right_d[xr] = d;
+            }
+        }
+        for (rv, &rd) in r_row.iter_mut().zip(&s.right_d) {
+            if rd != i32::MIN {
+                *rv = rd as f32;
+            }
+        }
+        let mut tex_sum: u32 = s.tex_colsum.iter().take(m).sum();
+        for (i, res) in wta.iter().enumerate() {
+            if i > 0 {
+                tex_sum = tex_sum + s.tex_colsum.get(i + m - 1).copied().unwrap_or(0)
+                    - s.tex_colsum.get(i - 1).copied().unwrap_or(0);
+            }
+            let x = g.x_lo + i;
+            c_row[x] = res.cost;
+            if self.texture.is_some() && tex_sum < p.texture_threshold {
+                continue;
+            }
+            if !res.unique {
+                continue;
+            }
+            let d = g.max_d - i32::from(res.k);
+            if let Some(tol) = p.lr_check_px {
+                let xr = x as i64 - i64::from(d);
+                let rd = usize::try_from(xr).ok().and_then(|v| s.right_d.get(v)).copied().unwrap_or(i32::MIN);
+                if rd == i32::MIN || (rd - d).abs() as f32 > tol {
+                    continue;
+                }
+            }
+            d_row[x] = d as f32 + subpixel_offset(p.subpixel, res);
+        }
+    }
+}
+
+/// Subpixel offset of the winner from its neighbours' costs, in [-0.5, 0.5] (positive = larger disparity).
+pub(crate) fn subpixel_offset(mode: Subpixel, res: &WtaResult) -> f32 {
+    // Lane k - 1 is disparity + 1, lane k + 1 is disparity - 1.
+    let (c_plus, c_minus, c0) = (res.cost_prev_lane, res.cost_next_lane, res.cost);
+    if c_plus == u32::MAX || c_minus == u32::MAX {
+        return 0.0;
+    }
+    let (cp, cm, c) = (c_plus as f32, c_minus as f32, c0 as f32);
+    let delta = match mode {
+        Subpixel::None => 0.0,
+        Subpixel::Parabola => {
+            let den = cm + cp - 2.0 * c;
+            if den > 0.0 { (cm - cp) / (2.0 * den) } else { 0.0 }
+        }
+        Subpixel::Equiangular => {
+            let den = (cm - c).max(cp - c);
+            if den > 0.0 { (cm - cp) / (2.0 * den) } else { 0.0 }
+        }
+    };
+    delta.clamp(-0.5, 0.5)
+}

@@ -1,0 +1,99 @@
+//! Image normalisation before matching (x-Sobel or normalised response), and the texture measure.
+
+use rayon::prelude::*;
+
+use crate::input::GrayView;
+
+/// Clipped horizontal Sobel response shifted to `[0, 2 cap]`; image borders are replicated.
+pub fn xsobel_clipped(src: &GrayView<'_>, cap: u8, dst: &mut Vec<u8>) {
+    let (w, h) = (src.width as usize, src.height as usize);
+    dst.clear();
+    dst.resize(w * h, 0);
+    let cap_i = i32::from(cap);
+    dst.par_chunks_mut(w.max(1)).enumerate().for_each(|(y, out)| {
+        let up = src.row(y.saturating_sub(1));
+        let mid = src.row(y);
+        let down = src.row((y + 1).min(h - 1));
+        for (x, o) in out.iter_mut().enumerate() {
+            let xl = x.saturating_sub(1);
+            let xr = (x + 1).min(w - 1);
+            let g = |row: &[u8]| {
+                i32::from(row.get(xr).copied().unwrap_or(0)) - i32::from(row.get(xl).copied().unwrap_or(0))
+            };
+            let v = g(up) + 2 * g(mid) + g(down);
+            *o = (v.clamp(-cap_i, cap_i) + cap_i) as u8;
+        }
+    });
+}
+
+/// Intensity minus its 9x9 mean (borders clamped), clipped to `[-cap, cap]` and shifted to `[0, 2 cap]`.
+pub fn normalized_response(src: &GrayView<'_>, cap: u8, integral: &mut Vec<u32>, dst: &mut Vec<u8>) {
+    const R: usize = 4;
+    let (w, h) = (src.width as usize, src.height as usize);
+    // Integral image with one leading zero row and column.
+    integral.clear();
+    integral.resize((w + 1) * (h + 1), 0);
+    for y in 0..h {
+        let row = src.row(y);
+        let mut acc = 0u32;
+        for x in 0..w {
+            acc += u32::from(row.get(x).copied().unwrap_or(0));
+            integral[(y + 1) * (w + 1) + x + 1] = integral[y * (w + 1) + x + 1] + acc;
+        }
+    }
+    dst.clear();
+    dst.resize(w * h, 0);
+    let cap_i = i64::from(cap);
+    let integral = &*integral;
+    dst.par_chunks_mut(w.max(1)).enumerate().for_each(|(y, out)| {
+        let y0 = y.saturating_sub(R);
+        let y1 = (y + R + 1).min(h);
+        let row = src.row(y);
+        for (x, o) in out.iter_mut().enumerate() {
+            let x0 = x.saturating_sub(R);
+            let x1 = (x + R + 1).min(w);
+            let at = |yy: usize, xx: usize| i64::from(integral[yy * (w + 1) + xx]);
+            let sum = at(y1, x1) - at(y0, x1) - at(y1, x0) + at(y0, x0);
+            let n = ((y1 - y0) * (x1 - x0)) as i64;
+            let v = i64::from(row.get(x).copied().unwrap_or(0)) * n - sum;
+            // Round the mean difference to the nearest grey level.
+            let diff = if v >= 0 { (2 * v + n) / (2 * n) } else { -((-2 * v + n) / (2 * n)) };
+            *o = (diff.clamp(-cap_i, cap_i) + cap_i) as u8;
+        }
+    });
+}
+
+/// Per-pixel texture: |x-Sobel| clipped to `cap` (the window sum of this is compared with the texture threshold).
+pub fn texture_magnitude(src: &GrayView<'_>, cap: u8, dst: &mut Vec<u8>) {
+    xsobel_clipped(src, cap, dst);
+    dst.par_iter_mut().for_each(|v| *v = v.abs_diff(cap));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn xsobel_of_a_ramp_is_eight_times_its_slope() {
+        // I(x) = 3x: Sobel x = (3*2) * (1 + 2 + 1) = 24 in the interior.
+        let data: Vec<u8> = (0..5 * 4).map(|i| (3 * (i % 5)) as u8).collect();
+        let view = GrayView { data: &data, width: 5, height: 4, stride: 5 };
+        let mut out = Vec::new();
+        xsobel_clipped(&view, 31, &mut out);
+        assert_eq!(out[5 + 2], 31 + 24);
+        xsobel_clipped(&view, 10, &mut out);
+        assert_eq!(out[5 + 2], 20, "clipped at cap then shifted by cap");
+        // Border column 0: (3 - 0) * 4 = 12 with replication.
+        xsobel_clipped(&view, 31, &mut out);
+        assert_eq!(out[5], 31 + 12);
+    }
+
+    #[test]
+    fn normalized_response_of_a_flat_image_is_cap() {
+        let data = vec![100u8; 12 * 10];
+        let view = GrayView { data: &data, width: 12, height: 10, stride: 12 };
+        let (mut integral, mut out) = (Vec::new(), Vec::new());
+        normalized_response(&view, 20, &mut integral, &mut out);
+        assert!(out.iter().all(|&v| v == 20));
+    }
+}
