@@ -1,0 +1,63 @@
+//! Nearest-neighbour search over a fixed point set (an immutable, cache-friendly kd-tree).
+
+use crate::error::{Error, Result};
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use nalgebra::Point3;
+use std::num::NonZero;
+
+/// Immutable kd-tree over `f32` 3-D points; items are indices into the input slice.
+pub struct KdTree3 {
+    tree: ImmutableKdTree<f32, 3>,
+    len: usize,
+}
+
+impl std::fmt::Debug for KdTree3 {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("KdTree3").field("len", &self.len).finish()
+    }
+}
+
+impl KdTree3 {
+    /// Builds the tree (in parallel on the current rayon pool for large inputs).
+    pub fn build(points: &[Point3<f32>]) -> Result<Self> {
+        if points.is_empty() {
+            return Err(Error::EmptyCloud { what: "kd-tree" });
+        }
+        let coords: Vec<[f32; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
+        let tree = ImmutableKdTree::new_from_slice(&coords).map_err(|e| Error::KdTree(format!("{e:?}")))?;
+        Ok(Self { tree, len: points.len() })
+    }
+
+    /// Number of points in the tree.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether the tree is empty (never true for a built tree).
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Exact nearest neighbour: (index, squared distance in metres squared).
+    #[inline]
+    pub fn nearest(&self, query: &[f32; 3]) -> (u32, f32) {
+        let r = self.tree.query(query).nearest_one::<SquaredEuclidean<f32>>().execute();
+        (r.item, r.distance)
+    }
+
+    /// Approximate nearest neighbour (searches the query's own leaf only): faster, and
+    /// usually exact once the clouds are close to aligned.
+    #[inline]
+    pub fn nearest_approx(&self, query: &[f32; 3]) -> (u32, f32) {
+        let r = self.tree.query(query).nearest_one::<SquaredEuclidean<f32>>().approx().execute();
+        (r.item, r.distance)
+    }
+
+    /// The `k` nearest neighbours' indices, appended to `out` (cleared first), nearest first.
+    pub fn nearest_k(&self, query: &[f32; 3], k: usize, out: &mut Vec<u32>) {
+        out.clear();
+        let Some(k) = NonZero::new(k) else { return };
+        let r = self.tree.query(query).nearest_n::<SquaredEuclidean<f32>>(k).execute();
+        out.extend(r.iter().map(|n| n.item));
+    }
+}

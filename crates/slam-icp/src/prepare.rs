@@ -1,0 +1,229 @@
+//! A cloud preprocessed once (downsampled, ordered, with normals, covariances, colour and
+//! kd-tree) and reused: the target of one registration is the source of the next.
+
+use crate::covariance::{knn_covariances, regularise};
+use crate::error::{Error, Result};
+use crate::hsi::hs_disk;
+use crate::kdtree::KdTree3;
+use crate::settings::PrepareSettings;
+use nalgebra::{Matrix3, Point3, Vector3};
+use rayon::prelude::*;
+use slam_cloud::PointCloud;
+
+/// Minimum number of points of a prepared cloud (a rigid transform has 6 unknowns and
+/// the neighbourhood statistics need a few points).
+pub const MIN_POINTS: usize = 6;
+
+/// One resolution of a prepared cloud.
+#[derive(Debug)]
+pub struct Level {
+    /// Voxel size of this level, metres (`0` when not downsampled).
+    pub voxel_m: f32,
+    /// Positions, metres.
+    pub points: Vec<Point3<f32>>,
+    /// Unit normals (sign arbitrary).
+    pub normals: Option<Vec<Vector3<f32>>>,
+    /// Regularised covariances (eigenvalues 1, 1, eps).
+    pub covariances: Option<Vec<Matrix3<f32>>>,
+    /// HS-disk colour coordinates (see [`crate::hsi`]).
+    pub hs: Option<Vec<[f32; 2]>>,
+    /// Kd-tree over `points`.
+    pub tree: KdTree3,
+}
+
+/// A preprocessed cloud: finest level first, then coarser pyramid levels.
+#[derive(Debug)]
+pub struct PreparedCloud {
+    levels: Vec<Level>,
+}
+
+fn check_lengths(cloud: &PointCloud, what: &'static str) -> Result<()> {
+    let n = cloud.positions.len();
+    let check = |attribute: &'static str, found: Option<usize>| match found {
+        Some(found) if found != n => Err(Error::AttributeLength { what, attribute, expected: n, found }),
+        _ => Ok(()),
+    };
+    check("colors", cloud.colors.as_ref().map(Vec::len))?;
+    check("normals", cloud.normals.as_ref().map(Vec::len))?;
+    check("covariances", cloud.covariances.as_ref().map(Vec::len))
+}
+
+/// Keeps finite points only (with their attributes).
+fn finite_only(cloud: &PointCloud, what: &'static str) -> Result<Option<PointCloud>> {
+    let finite = |p: &Point3<f32>| p.x.is_finite() && p.y.is_finite() && p.z.is_finite();
+    if cloud.positions.iter().all(finite) {
+        return Ok(None);
+    }
+    let keep: Vec<usize> = (0..cloud.len()).filter(|&i| cloud.positions.get(i).is_some_and(finite)).collect();
+    if keep.is_empty() {
+        return Err(Error::NonFinite { what, count: cloud.len() });
+    }
+    Ok(Some(select(cloud, &keep)))
+}
+
+fn select(cloud: &PointCloud, keep: &[usize]) -> PointCloud {
+    fn pick<T: Copy>(v: &[T], keep: &[usize]) -> Vec<T> {
+        keep.iter().filter_map(|&i| v.get(i).copied()).collect()
+    }
+    PointCloud {
+        positions: pick(&cloud.positions, keep),
+        colors: cloud.colors.as_deref().map(|c| pick(c, keep)),
+        normals: cloud.normals.as_deref().map(|c| pick(c, keep)),
+        covariances: cloud.covariances.as_deref().map(|c| pick(c, keep)),
+        ..PointCloud::default()
+    }
+}
+
+/// Z-order key of a point quantised on a grid of `cell_m`.
+fn morton_key(p: &Point3<f32>, min: &Point3<f32>, inv_cell: f32) -> u64 {
+    fn spread(v: u64) -> u64 {
+        let mut x = v & 0x1f_ffff;
+        x = (x | (x << 32)) & 0x1f00000000ffff;
+        x = (x | (x << 16)) & 0x1f0000ff0000ff;
+        x = (x | (x << 8)) & 0x100f00f00f00f00f;
+        x = (x | (x << 4)) & 0x10c30c30c30c30c3;
+        (x | (x << 2)) & 0x1249249249249249
+    }
+    let q = |v: f32, m: f32| (((v - m) * inv_cell).max(0.0) as u64).min(0x1f_ffff);
+    spread(q(p.x, min.x)) | (spread(q(p.y, min.y)) << 1) | (spread(q(p.z, min.z)) << 2)
+}
+
+fn morton_sorted(cloud: &PointCloud, cell_m: f32) -> PointCloud {
+    let mut min = Point3::new(f32::MAX, f32::MAX, f32::MAX);
+    for p in &cloud.positions {
+        min = min.inf(p);
+    }
+    let inv = 1.0 / cell_m.max(1e-6);
+    let mut keyed: Vec<(u64, usize)> =
+        cloud.positions.iter().enumerate().map(|(i, p)| (morton_key(p, &min, inv), i)).collect();
+    keyed.sort_unstable();
+    let keep: Vec<usize> = keyed.into_iter().map(|(_, i)| i).collect();
+    select(cloud, &keep)
+}
+
+fn downsample(cloud: &PointCloud, voxel_m: f32) -> Result<PointCloud> {
+    slam_cloud::voxel::voxel_downsample(cloud, voxel_m, slam_cloud::voxel::VoxelMode::Centroid)
+        .map_err(|e| Error::Cloud(e.to_string()))
+}
+
+impl Level {
+    fn new(cloud: &PointCloud, voxel_m: f32, settings: &PrepareSettings, what: &'static str) -> Result<Self> {
+        let extent_cell = if voxel_m > 0.0 { voxel_m } else { 0.01 };
+        let ordered;
+        let cloud = if settings.morton_order {
+            ordered = morton_sorted(cloud, extent_cell);
+            &ordered
+        } else {
+            cloud
+        };
+        let n = cloud.len();
+        if n < MIN_POINTS {
+            return Err(Error::TooFewPoints { what, needed: MIN_POINTS, found: n });
+        }
+        let points = cloud.positions.clone();
+        let tree = KdTree3::build(&points)?;
+        let need_geometry = settings.normals || settings.covariances;
+        let (normals, covariances) = if !need_geometry {
+            (None, None)
+        } else if let (Some(nm), Some(cv), false) = (&cloud.normals, &cloud.covariances, settings.covariances) {
+            (Some(nm.clone()), Some(cv.clone()))
+        } else {
+            if settings.neighbours_k < 3 {
+                return Err(Error::InvalidSettings(format!(
+                    "neighbours_k = {} is too small for normals/covariances; use at least 3",
+                    settings.neighbours_k
+                )));
+            }
+            let raw = knn_covariances(&points, &tree, settings.neighbours_k.min(n));
+            let (covs, nrms): (Vec<_>, Vec<_>) = raw.par_iter().map(regularise).unzip();
+            let normals = if settings.normals { Some(nrms) } else { None };
+            let covariances = if settings.covariances { Some(covs) } else { None };
+            (normals, covariances)
+        };
+        let hs = match (&cloud.colors, settings.colour) {
+            (Some(c), true) => Some(c.par_iter().map(|rgb| hs_disk(*rgb)).collect()),
+            _ => None,
+        };
+        Ok(Self { voxel_m: voxel_m.max(0.0), points, normals, covariances, hs, tree })
+    }
+}
+
+impl PreparedCloud {
+    /// Preprocesses `cloud`: drops non-finite points, downsamples, orders, estimates
+    /// normals/covariances, converts colours, builds the kd-tree (and the same for each
+    /// pyramid level).
+    pub fn new(cloud: &PointCloud, settings: &PrepareSettings) -> Result<Self> {
+        Self::named(cloud, settings, "cloud")
+    }
+
+    /// As [`PreparedCloud::new`], naming the cloud in error messages.
+    pub fn named(cloud: &PointCloud, settings: &PrepareSettings, what: &'static str) -> Result<Self> {
+        if cloud.is_empty() {
+            return Err(Error::EmptyCloud { what });
+        }
+        check_lengths(cloud, what)?;
+        let filtered = finite_only(cloud, what)?;
+        let cloud = filtered.as_ref().unwrap_or(cloud);
+        let mut min = Point3::new(f32::MAX, f32::MAX, f32::MAX);
+        let mut max = Point3::new(f32::MIN, f32::MIN, f32::MIN);
+        for p in &cloud.positions {
+            min = min.inf(p);
+            max = max.sup(p);
+        }
+        if (max - min).norm() <= 0.0 {
+            return Err(Error::CoincidentPoints { what });
+        }
+        let base_voxel = match settings.voxel_m {
+            Some(v) if !(v.is_finite() && v > 0.0) => {
+                return Err(Error::InvalidSettings(format!("voxel_m = {v} must be positive and finite")));
+            }
+            Some(v) => v,
+            None => 0.0,
+        };
+        let finest_cloud;
+        let finest = if base_voxel > 0.0 {
+            finest_cloud = downsample(cloud, base_voxel)?;
+            &finest_cloud
+        } else {
+            cloud
+        };
+        let mut levels = vec![Level::new(finest, base_voxel, settings, what)?];
+        let mut factors: Vec<f32> = settings.pyramid_factors.iter().copied().filter(|f| *f > 1.0).collect();
+        factors.sort_by(|a, b| a.total_cmp(b));
+        let reference = if base_voxel > 0.0 { base_voxel } else { 0.01 };
+        for f in factors {
+            let coarse = downsample(cloud, reference * f)?;
+            if coarse.len() < MIN_POINTS {
+                break;
+            }
+            levels.push(Level::new(&coarse, reference * f, settings, what)?);
+        }
+        Ok(Self { levels })
+    }
+
+    /// The finest level.
+    pub fn finest(&self) -> &Level {
+        // `levels` is never empty: `new` always pushes the finest level.
+        &self.levels[0]
+    }
+
+    /// All levels, finest first.
+    pub fn levels(&self) -> &[Level] {
+        &self.levels
+    }
+
+    /// Positions of the finest level.
+    pub fn points(&self) -> &[Point3<f32>] {
+        &self.finest().points
+    }
+
+    /// Number of points of the finest level.
+    pub fn len(&self) -> usize {
+        self.finest().points.len()
+    }
+
+    /// Whether the finest level is empty (never true for a prepared cloud).
+    pub fn is_empty(&self) -> bool {
+        self.finest().points.is_empty()
+    }
+}

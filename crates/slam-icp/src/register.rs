@@ -1,0 +1,513 @@
+//! The registration loop: correspondences, rejection, solve, iterate.
+
+use crate::degeneracy::analyse;
+use crate::error::{Error, Result};
+use crate::hsi::hs_difference;
+use crate::linearise::Normal;
+use crate::prepare::{Level, PreparedCloud};
+use crate::settings::{Method, PrepareSettings, RegistrationSettings};
+use crate::svd::PairMoments;
+use nalgebra::{Isometry3, Matrix3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
+use rayon::prelude::*;
+use slam_cloud::PointCloud;
+
+/// Sampled source points per parallel work item. Fixed, so that the ordered reduction
+/// (and thus the result) does not depend on the number of threads.
+pub const CHUNK: usize = 512;
+
+const NO_MATCH: u32 = u32::MAX;
+
+/// Result of a registration. Never trust `T_target_source` without looking at the flags.
+#[allow(non_snake_case)]
+#[derive(Debug, Clone, PartialEq)]
+pub struct Registration {
+    /// The estimated pose of the source frame in the target frame.
+    pub T_target_source: Isometry3<f64>,
+    /// Iterations run (all pyramid levels).
+    pub iterations: usize,
+    /// Whether the last level's update fell below the thresholds before the iteration cap.
+    pub converged: bool,
+    /// Inlier ratio: inlier pairs / sampled source points (last iteration).
+    pub fitness: f64,
+    /// RMS distance of the inlier pairs, metres (last iteration).
+    pub rmse_m: f64,
+    /// Number of inlier pairs (last iteration).
+    pub inlier_count: usize,
+    /// Information `J^T W J` at the solution (rotation first, target frame, about origin).
+    pub information: Matrix6<f64>,
+    /// Ascending eigenvalues of the centred, scaled point-to-plane information of the inliers
+    /// when the target has normals, else of `information` (see [`crate::degeneracy`]).
+    pub eigenvalues: Vector6<f64>,
+    /// Smallest / largest of `eigenvalues`.
+    pub condition_ratio: f64,
+    /// Some direction is (nearly) unconstrained: the pose is unreliable along it.
+    pub degenerate: bool,
+    /// `fitness` is below the settings' `min_fitness`.
+    pub low_fitness: bool,
+}
+
+impl Registration {
+    /// Converged, not degenerate, fitness fine.
+    pub fn is_reliable(&self) -> bool {
+        self.converged && !self.degenerate && !self.low_fitness
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Pair {
+    target: u32,
+    dist2: f32,
+    hs_diff: f32,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct ChunkStats {
+    matched: usize,
+    hs_sum: f64,
+}
+
+/// Reusable buffers of the registration loop (no allocation per iteration; reuse one
+/// workspace across registrations to avoid allocation per call too).
+#[derive(Debug, Default)]
+pub struct Workspace {
+    pairs: Vec<Pair>,
+    stats: Vec<ChunkStats>,
+    normals: Vec<Normal>,
+    info: Vec<Normal>,
+    moments: Vec<PairMoments>,
+    scratch: Vec<f32>,
+    /// Rejection limits of the last iteration: squared distance, HS difference.
+    limits: (f32, f32),
+    /// Pose the last correspondences were searched at.
+    pose: Isometry3<f64>,
+}
+
+impl Workspace {
+    /// An empty workspace; buffers grow to the largest registration seen.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    fn prepare(&mut self, samples: usize) {
+        let chunks = samples.div_ceil(CHUNK);
+        self.pairs.resize(samples, Pair::default());
+        self.stats.resize(chunks, ChunkStats::default());
+        self.normals.resize(chunks, Normal::default());
+        self.info.resize(chunks, Normal::default());
+        self.moments.resize(chunks, PairMoments::default());
+        if self.scratch.capacity() < samples {
+            self.scratch.reserve(samples - self.scratch.len());
+        }
+    }
+}
+
+fn validate(settings: &RegistrationSettings) -> Result<()> {
+    let bad = |m: String| Err(Error::InvalidSettings(m));
+    if settings.max_correspondence_m.is_nan() || settings.max_correspondence_m <= 0.0 {
+        return bad(format!("max_correspondence_m = {} must be > 0", settings.max_correspondence_m));
+    }
+    if settings.sampling_stride == 0 {
+        return bad("sampling_stride must be >= 1".into());
+    }
+    if settings.max_iterations == 0 {
+        return bad("max_iterations must be >= 1".into());
+    }
+    if let Some(f) = settings.rejection.trimmed_fraction
+        && !(0.0..1.0).contains(&f)
+    {
+        return bad(format!("trimmed_fraction = {f} must be in [0, 1)"));
+    }
+    if let Some(c) = settings.kernel.scale()
+        && !(c.is_finite() && c > 0.0)
+    {
+        return bad(format!("robust kernel scale = {c} must be positive"));
+    }
+    if let Some(s) = settings.colour_weight_sigma
+        && !(s.is_finite() && s > 0.0)
+    {
+        return bad(format!("colour_weight_sigma = {s} must be positive"));
+    }
+    Ok(())
+}
+
+fn require<'a, T>(v: &'a Option<Vec<T>>, what: &'static str, attribute: &'static str, by: &'static str) -> Result<&'a [T]> {
+    v.as_deref().ok_or(Error::MissingAttribute { what, attribute, needed_by: by })
+}
+
+/// Attributes a level pair must provide for the settings, borrowed once.
+struct Inputs<'a> {
+    src: &'a Level,
+    tgt: &'a Level,
+    tgt_normals: Option<&'a [Vector3<f32>]>,
+    src_normals: Option<&'a [Vector3<f32>]>,
+    src_covs: Option<&'a [Matrix3<f32>]>,
+    tgt_covs: Option<&'a [Matrix3<f32>]>,
+    src_hs: Option<&'a [[f32; 2]]>,
+    tgt_hs: Option<&'a [[f32; 2]]>,
+}
+
+impl<'a> Inputs<'a> {
+    fn new(src: &'a Level, tgt: &'a Level, s: &RegistrationSettings) -> Result<Self> {
+        let mut inputs = Inputs {
+            src,
+            tgt,
+            tgt_normals: tgt.normals.as_deref(),
+            src_normals: src.normals.as_deref(),
+            src_covs: None,
+            tgt_covs: None,
+            src_hs: None,
+            tgt_hs: None,
+        };
+        match s.method {
+            Method::PointToPlane => {
+                inputs.tgt_normals = Some(require(&tgt.normals, "target", "normals", "point-to-plane")?);
+            }
+            Method::Gicp => {
+                inputs.src_covs = Some(require(&src.covariances, "source", "covariances", "GICP")?);
+                inputs.tgt_covs = Some(require(&tgt.covariances, "target", "covariances", "GICP")?);
+            }
+            _ => {}
+        }
+        if s.rejection.colour_hs || s.colour_weight_sigma.is_some() {
+            inputs.src_hs = Some(require(&src.hs, "source", "colors", "colour rejection/weighting")?);
+            inputs.tgt_hs = Some(require(&tgt.hs, "target", "colors", "colour rejection/weighting")?);
+        }
+        if s.rejection.normal_max_angle_rad.is_some() {
+            inputs.src_normals = Some(require(&src.normals, "source", "normals", "normal rejection")?);
+            inputs.tgt_normals = Some(require(&tgt.normals, "target", "normals", "normal rejection")?);
+        }
+        Ok(inputs)
+    }
+}
+
+fn apply_update(t: &Isometry3<f64>, delta: &Vector6<f64>) -> Isometry3<f64> {
+    let w = Vector3::new(delta[0], delta[1], delta[2]);
+    let v = Vector3::new(delta[3], delta[4], delta[5]);
+    let dr = UnitQuaternion::from_scaled_axis(w);
+    let rotation = dr * t.rotation;
+    let translation = dr * t.translation.vector + v;
+    Isometry3::from_parts(Translation3::from(translation), rotation.renormalize_fast_copy())
+}
+
+trait Renorm {
+    fn renormalize_fast_copy(self) -> Self;
+}
+impl Renorm for UnitQuaternion<f64> {
+    fn renormalize_fast_copy(mut self) -> Self {
+        self.renormalize_fast();
+        self
+    }
+}
+
+fn solve_step(h: &Matrix6<f64>, b: &Vector6<f64>) -> Option<Vector6<f64>> {
+    if let Some(ch) = h.cholesky() {
+        return Some(-ch.solve(b));
+    }
+    let damping = (h.trace() / 6.0).abs().max(1e-12) * 1e-6;
+    (h + Matrix6::identity() * damping).cholesky().map(|ch| -ch.solve(b))
+}
+
+struct IterationOutcome {
+    t_new: Isometry3<f64>,
+    stats: Normal,
+    info: Matrix6<f64>,
+    ok: bool,
+}
+
+#[allow(clippy::too_many_arguments)]
+fn iterate(
+    inp: &Inputs<'_>,
+    s: &RegistrationSettings,
+    ws: &mut Workspace,
+    t: &Isometry3<f64>,
+    max_corr_m: f64,
+    approx: bool,
+) -> IterationOutcome {
+    let stride = s.sampling_stride;
+    let src_pts = &inp.src.points;
+    let tgt_pts = &inp.tgt.points;
+    let tree = &inp.tgt.tree;
+    let max_d2 = (max_corr_m * max_corr_m).min(f32::MAX as f64) as f32;
+    let t32: Isometry3<f32> = nalgebra::convert(*t);
+    let (src_hs, tgt_hs) = (inp.src_hs, inp.tgt_hs);
+
+    // Pass 1: nearest neighbours.
+    ws.pairs.par_chunks_mut(CHUNK).zip(ws.stats.par_iter_mut()).enumerate().for_each(|(ci, (pairs, st))| {
+        *st = ChunkStats::default();
+        for (j, pair) in pairs.iter_mut().enumerate() {
+            let i = (ci * CHUNK + j) * stride;
+            let Some(q) = src_pts.get(i) else {
+                pair.target = NO_MATCH;
+                continue;
+            };
+            let moved = t32 * q;
+            let (idx, d2) = if approx {
+                tree.nearest_approx(&[moved.x, moved.y, moved.z])
+            } else {
+                tree.nearest(&[moved.x, moved.y, moved.z])
+            };
+            if d2 > max_d2 {
+                pair.target = NO_MATCH;
+                continue;
+            }
+            pair.target = idx;
+            pair.dist2 = d2;
+            if let (Some(a), Some(b)) = (src_hs, tgt_hs) {
+                let d = match (a.get(i), b.get(idx as usize)) {
+                    (Some(x), Some(y)) => hs_difference(*x, *y),
+                    _ => 0.0,
+                };
+                pair.hs_diff = d;
+                st.hs_sum += d as f64;
+            }
+            st.matched += 1;
+        }
+    });
+    let mut matched = 0usize;
+    let mut hs_sum = 0.0f64;
+    for st in &ws.stats {
+        matched += st.matched;
+        hs_sum += st.hs_sum;
+    }
+    let hs_mean = if matched > 0 { (hs_sum / matched as f64) as f32 } else { 0.0 };
+    let hs_limit = if s.rejection.colour_hs { hs_mean } else { f32::INFINITY };
+    let mut d2_limit = f32::INFINITY;
+    if let Some(frac) = s.rejection.trimmed_fraction
+        && matched > 0
+    {
+        ws.scratch.clear();
+        ws.scratch.extend(ws.pairs.iter().filter(|p| p.target != NO_MATCH).map(|p| p.dist2));
+        let keep = ((1.0 - frac as f64) * matched as f64).ceil() as usize;
+        let k = keep.clamp(1, matched) - 1;
+        let (_, nth, _) = ws.scratch.select_nth_unstable_by(k, |a, b| a.total_cmp(b));
+        d2_limit = *nth;
+    }
+    let cos_limit = s.rejection.normal_max_angle_rad.map(|a| a.cos() as f64);
+    let rot = t.rotation.to_rotation_matrix();
+    let r = *rot.matrix();
+    let colour_sigma = s.colour_weight_sigma.map(|v| v as f64);
+    let kernel = s.kernel;
+    let method = s.method;
+    let tgt_normals = inp.tgt_normals;
+
+    ws.limits = (d2_limit, hs_limit);
+    ws.pose = *t;
+    // Pass 2: rejection and accumulation.
+    let accumulate = |ci: usize, pairs: &[Pair], nrm: &mut Normal, info: &mut Normal, mom: &mut PairMoments| {
+        *nrm = Normal::default();
+        *info = Normal::default();
+        *mom = PairMoments::default();
+        for (j, pair) in pairs.iter().enumerate() {
+            if pair.target == NO_MATCH || pair.dist2 > d2_limit || pair.hs_diff > hs_limit {
+                continue;
+            }
+            let i = (ci * CHUNK + j) * stride;
+            let ti = pair.target as usize;
+            let (Some(q), Some(p)) = (src_pts.get(i), tgt_pts.get(ti)) else { continue };
+            let q = q.coords.cast::<f64>();
+            let p = p.coords.cast::<f64>();
+            if let (Some(limit), Some(sn), Some(tn)) = (cos_limit, inp.src_normals, tgt_normals) {
+                let (Some(a), Some(b)) = (sn.get(i), tn.get(ti)) else { continue };
+                if (r * a.cast::<f64>()).dot(&b.cast::<f64>()).abs() < limit {
+                    continue;
+                }
+            }
+            let moved = r * q + t.translation.vector;
+            let e = moved - p;
+            let d2 = e.norm_squared();
+            let mut w = 1.0;
+            if let Some(sig) = colour_sigma {
+                let x = pair.hs_diff as f64 / sig;
+                w *= (-0.5 * x * x).exp();
+            }
+            nrm.count(&moved, d2);
+            match method {
+                Method::PointToPointSvd => {
+                    w *= kernel.weight(d2);
+                    mom.add(&p, &q, w);
+                }
+                Method::PointToPointGaussNewton => {
+                    w *= kernel.weight(d2);
+                    nrm.add_point(&moved, &e, w);
+                }
+                Method::PointToPlane => {
+                    let Some(n) = tgt_normals.and_then(|v| v.get(ti)) else { continue };
+                    let n = n.cast::<f64>();
+                    let res = n.dot(&e);
+                    w *= kernel.weight(res * res);
+                    nrm.add_plane(&moved, &n, res, w);
+                }
+                Method::Gicp => {
+                    let (Some(cs), Some(ct)) =
+                        (inp.src_covs.and_then(|v| v.get(i)), inp.tgt_covs.and_then(|v| v.get(ti)))
+                    else {
+                        continue;
+                    };
+                    let c = ct.cast::<f64>() + r * cs.cast::<f64>() * r.transpose();
+                    let Some(m) = c.try_inverse() else { continue };
+                    w *= kernel.weight(d2);
+                    nrm.add_mahalanobis(&moved, &e, &m, w);
+                }
+            }
+            if method == Method::PointToPointSvd {
+                info.add_point(&moved, &e, 1.0);
+            }
+        }
+    };
+    ws.pairs
+        .par_chunks(CHUNK)
+        .zip(ws.normals.par_iter_mut())
+        .zip(ws.info.par_iter_mut())
+        .zip(ws.moments.par_iter_mut())
+        .enumerate()
+        .for_each(|(ci, (((pairs, nrm), info), mom))| accumulate(ci, pairs, nrm, info, mom));
+
+    let mut total = Normal::default();
+    let mut info = Normal::default();
+    let mut moments = PairMoments::default();
+    for ((n, i), m) in ws.normals.iter().zip(&ws.info).zip(&ws.moments) {
+        total.merge(n);
+        info.merge(i);
+        moments.merge(m);
+    }
+    let (t_new, info_h, ok) = match method {
+        Method::PointToPointSvd => match moments.solve() {
+            Some(tn) => (tn, info.symmetric_h(), true),
+            None => (*t, info.symmetric_h(), false),
+        },
+        _ => {
+            let h = total.symmetric_h();
+            let info_h = h;
+            if total.inliers < 3 {
+                (*t, info_h, false)
+            } else {
+                match solve_step(&h, &total.b) {
+                    Some(d) if d.iter().all(|v| v.is_finite()) => (apply_update(t, &d), info_h, true),
+                    _ => (*t, info_h, false),
+                }
+            }
+        }
+    };
+    IterationOutcome { t_new, stats: total, info: info_h, ok }
+}
+
+/// Unweighted point-to-plane information `sum J^T J` of the last iteration's inlier pairs
+/// (sees sliding directions that point-to-point and GICP information hide).
+fn plane_information(inp: &Inputs<'_>, s: &RegistrationSettings, ws: &mut Workspace) -> Option<Matrix6<f64>> {
+    let normals = inp.tgt.normals.as_deref()?;
+    let (d2_limit, hs_limit) = ws.limits;
+    let t = ws.pose;
+    let r = *t.rotation.to_rotation_matrix().matrix();
+    let stride = s.sampling_stride;
+    let src_pts = &inp.src.points;
+    ws.pairs.par_chunks(CHUNK).zip(ws.info.par_iter_mut()).enumerate().for_each(|(ci, (pairs, info))| {
+        *info = Normal::default();
+        for (j, pair) in pairs.iter().enumerate() {
+            if pair.target == NO_MATCH || pair.dist2 > d2_limit || pair.hs_diff > hs_limit {
+                continue;
+            }
+            let (Some(q), Some(n)) = (src_pts.get((ci * CHUNK + j) * stride), normals.get(pair.target as usize)) else {
+                continue;
+            };
+            let moved = r * q.coords.cast::<f64>() + t.translation.vector;
+            info.add_plane(&moved, &n.cast::<f64>(), 0.0, 1.0);
+        }
+    });
+    let mut total = Normal::default();
+    for i in &ws.info {
+        total.merge(i);
+    }
+    Some(total.symmetric_h())
+}
+
+/// Registers `source` onto `target` from `initial_guess` (`T_target_source`).
+pub fn register(
+    source: &PreparedCloud,
+    target: &PreparedCloud,
+    initial_guess: &Isometry3<f64>,
+    settings: &RegistrationSettings,
+) -> Result<Registration> {
+    register_with_workspace(source, target, initial_guess, settings, &mut Workspace::new())
+}
+
+/// As [`register`], reusing the buffers of `workspace`.
+pub fn register_with_workspace(
+    source: &PreparedCloud,
+    target: &PreparedCloud,
+    initial_guess: &Isometry3<f64>,
+    settings: &RegistrationSettings,
+    workspace: &mut Workspace,
+) -> Result<Registration> {
+    validate(settings)?;
+    if !initial_guess.to_homogeneous().iter().all(|v| v.is_finite()) {
+        return Err(Error::InvalidSettings("initial_guess has non-finite entries".into()));
+    }
+    let levels = if settings.use_pyramid { source.levels().len().min(target.levels().len()) } else { 1 };
+    let mut t = *initial_guess;
+    let mut iterations = 0;
+    let mut converged = false;
+    let mut last: Option<(Normal, Matrix6<f64>, usize)> = None;
+    let mut plane_info = None;
+    let finest_voxel = source.finest().voxel_m.max(target.finest().voxel_m);
+    for level in (0..levels).rev() {
+        let (Some(src), Some(tgt)) = (source.levels().get(level), target.levels().get(level)) else { continue };
+        let inputs = Inputs::new(src, tgt, settings)?;
+        let samples = src.points.len().div_ceil(settings.sampling_stride);
+        workspace.prepare(samples);
+        let scale = if finest_voxel > 0.0 { (src.voxel_m.max(tgt.voxel_m) / finest_voxel) as f64 } else { 1.0 };
+        let max_corr = settings.max_correspondence_m * scale.max(1.0);
+        converged = false;
+        for it in 0..settings.max_iterations {
+            let approx = settings.approximate_nn && it >= 2;
+            let out = iterate(&inputs, settings, workspace, &t, max_corr, approx);
+            iterations += 1;
+            last = Some((out.stats, out.info, samples));
+            if !out.ok {
+                break;
+            }
+            let delta = t.inverse() * out.t_new;
+            t = out.t_new;
+            if delta.rotation.angle() < settings.rotation_eps_rad
+                && delta.translation.vector.norm() < settings.translation_eps_m
+            {
+                converged = true;
+                break;
+            }
+        }
+        if level == 0 && settings.method != Method::PointToPlane && last.is_some() {
+            plane_info = plane_information(&inputs, settings, workspace);
+        }
+    }
+    let (stats, information, samples) = last.unwrap_or((Normal::default(), Matrix6::zeros(), 1));
+    let n = stats.inliers.max(1) as f64;
+    let centroid = stats.point_sum / n;
+    let rms_radius = (stats.point_sq_sum / n - centroid.norm_squared()).max(0.0).sqrt();
+    let (eigenvalues, condition_ratio) = analyse(plane_info.as_ref().unwrap_or(&information), &centroid, rms_radius);
+    let fitness = stats.inliers as f64 / samples.max(1) as f64;
+    Ok(Registration {
+        T_target_source: t,
+        iterations,
+        converged,
+        fitness,
+        rmse_m: (stats.sse_m2 / n).sqrt(),
+        inlier_count: stats.inliers,
+        information,
+        eigenvalues,
+        condition_ratio,
+        degenerate: stats.inliers < 6 || condition_ratio < settings.degenerate_ratio,
+        low_fitness: fitness < settings.min_fitness,
+    })
+}
+
+/// One call: prepares both clouds with `prepare` and registers them.
+pub fn register_clouds(
+    source: &PointCloud,
+    target: &PointCloud,
+    initial_guess: &Isometry3<f64>,
+    prepare: &PrepareSettings,
+    settings: &RegistrationSettings,
+) -> Result<Registration> {
+    let s = PreparedCloud::named(source, prepare, "source")?;
+    let t = PreparedCloud::named(target, prepare, "target")?;
+    register(&s, &t, initial_guess, settings)
+}

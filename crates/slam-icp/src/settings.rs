@@ -1,0 +1,146 @@
+//! Settings of preprocessing and registration.
+
+use crate::kernel::RobustKernel;
+
+/// How a cloud is preprocessed once, before it is used as a source and/or a target.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PrepareSettings {
+    /// Voxel size of the downsampling, metres (`None`: keep every point).
+    pub voxel_m: Option<f32>,
+    /// Neighbours used for normals and covariances (`0`: compute none).
+    pub neighbours_k: usize,
+    /// Compute normals (needed as a target of point-to-plane and for degeneracy checks).
+    pub normals: bool,
+    /// Compute regularised covariances (needed by GICP, both clouds).
+    pub covariances: bool,
+    /// Keep the HS colour of each point (needed by colour rejection and weighting).
+    pub colour: bool,
+    /// Coarser pyramid levels as multiples of `voxel_m`, e.g. `[4.0, 2.0]` (empty: none).
+    pub pyramid_factors: Vec<f32>,
+    /// Reorder points along a Morton (Z-order) curve: faster tree queries.
+    pub morton_order: bool,
+}
+
+impl Default for PrepareSettings {
+    fn default() -> Self {
+        Self {
+            voxel_m: None,
+            neighbours_k: 10,
+            normals: true,
+            covariances: true,
+            colour: true,
+            pyramid_factors: Vec::new(),
+            morton_order: true,
+        }
+    }
+}
+
+/// The error model being minimised.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Method {
+    /// Point-to-point, closed form by SVD per iteration (the original method).
+    PointToPointSvd,
+    /// Point-to-point, Gauss-Newton on the linearised pose.
+    PointToPointGaussNewton,
+    /// Point-to-plane (target normals), Gauss-Newton.
+    PointToPlane,
+    /// Generalised ICP, plane-to-plane with per-point covariances of both clouds.
+    #[default]
+    Gicp,
+}
+
+impl Method {
+    /// Short name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::PointToPointSvd => "p2p_svd",
+            Method::PointToPointGaussNewton => "p2p_gn",
+            Method::PointToPlane => "plane",
+            Method::Gicp => "gicp",
+        }
+    }
+}
+
+/// Correspondence rejection stages, applied after nearest-neighbour search.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Rejection {
+    /// Drop pairs whose HS colour difference exceeds the mean over all pairs (the original).
+    pub colour_hs: bool,
+    /// Drop this fraction (0..1) of the pairs with the largest distances (trimmed ICP).
+    pub trimmed_fraction: Option<f32>,
+    /// Drop pairs whose normals differ by more than this angle, radians (sign-agnostic).
+    pub normal_max_angle_rad: Option<f32>,
+}
+
+/// Settings of one registration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RegistrationSettings {
+    /// Error model.
+    pub method: Method,
+    /// Pairs farther apart than this are rejected, metres (use [`crate::AdaptiveThreshold`]
+    /// to set it from recent registrations); `f64::INFINITY` disables the distance check.
+    pub max_correspondence_m: f64,
+    /// Robust kernel on the residual norm.
+    pub kernel: RobustKernel,
+    /// Use every k-th source point (uniform sampling; 1 = all).
+    pub sampling_stride: usize,
+    /// Maximum iterations per pyramid level.
+    pub max_iterations: usize,
+    /// Converged when the rotation update is below this, radians ...
+    pub rotation_eps_rad: f64,
+    /// ... and the translation update is below this, metres.
+    pub translation_eps_m: f64,
+    /// Rejection stages.
+    pub rejection: Rejection,
+    /// Weight pairs by `exp(-(d_hs / sigma)^2 / 2)` of their HS difference (`None`: off).
+    pub colour_weight_sigma: Option<f32>,
+    /// Approximate nearest neighbour (own leaf only) after the first iterations.
+    pub approximate_nn: bool,
+    /// Use the pyramid levels of the prepared clouds, coarse to fine.
+    pub use_pyramid: bool,
+    /// Flag `degenerate` when min/max eigenvalue of the scaled information is below this.
+    pub degenerate_ratio: f64,
+    /// Flag `low_fitness` when the inlier ratio is below this.
+    pub min_fitness: f64,
+}
+
+impl Default for RegistrationSettings {
+    fn default() -> Self {
+        Self {
+            method: Method::Gicp,
+            max_correspondence_m: 1.0,
+            kernel: RobustKernel::None,
+            sampling_stride: 1,
+            max_iterations: 30,
+            rotation_eps_rad: 1e-5,
+            translation_eps_m: 1e-5,
+            rejection: Rejection::default(),
+            colour_weight_sigma: None,
+            approximate_nn: false,
+            use_pyramid: false,
+            degenerate_ratio: 1e-3,
+            min_fitness: 0.3,
+        }
+    }
+}
+
+impl RegistrationSettings {
+    /// The original method: point-to-point by SVD with HSI colour rejection, every
+    /// `sampling_stride`-th source point, no distance gate.
+    pub fn original(sampling_stride: usize) -> Self {
+        Self {
+            method: Method::PointToPointSvd,
+            max_correspondence_m: f64::INFINITY,
+            sampling_stride,
+            max_iterations: 50,
+            rejection: Rejection { colour_hs: true, ..Rejection::default() },
+            ..Self::default()
+        }
+    }
+
+    /// These settings with another method.
+    pub fn with_method(mut self, method: Method) -> Self {
+        self.method = method;
+        self
+    }
+}

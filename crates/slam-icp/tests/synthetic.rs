@@ -1,0 +1,155 @@
+//! Known-transform recovery, degeneracy and determinism on generated scenes.
+
+mod common;
+
+use common::{bumpy_surface, planes, pose_error, random_transform};
+use nalgebra::Isometry3;
+use slam_icp::{
+    Method, PrepareSettings, PreparedCloud, RegistrationSettings, Rejection, RobustKernel, register, register_clouds,
+};
+
+const METHODS: [Method; 4] = [Method::PointToPointSvd, Method::PointToPointGaussNewton, Method::PointToPlane, Method::Gicp];
+
+fn fine_settings(method: Method) -> RegistrationSettings {
+    RegistrationSettings {
+        method,
+        max_correspondence_m: 0.5,
+        max_iterations: 100,
+        rotation_eps_rad: 1e-8,
+        translation_eps_m: 1e-8,
+        ..RegistrationSettings::default()
+    }
+}
+
+#[test]
+fn every_method_recovers_random_rigid_transforms_noise_free() {
+    let target_cloud = bumpy_surface(50, 1);
+    let target = PreparedCloud::new(&target_cloud, &PrepareSettings::default()).unwrap();
+    for seed in 0..3u64 {
+        // The source is the target seen from a displaced frame: p_source = T^-1 p_target.
+        let truth = random_transform(0.06, 0.04, 100 + seed);
+        let mut source_cloud = target_cloud.clone();
+        source_cloud.transform(&truth.inverse());
+        let source = PreparedCloud::new(&source_cloud, &PrepareSettings::default()).unwrap();
+        for method in METHODS {
+            let reg = register(&source, &target, &Isometry3::identity(), &fine_settings(method)).unwrap();
+            let (rot, trans) = pose_error(&reg.T_target_source, &truth);
+            assert!(rot < 1e-4 && trans < 1e-4, "{method:?} seed {seed}: error {rot} rad {trans} m ({reg:?})");
+            assert!(reg.converged, "{method:?} did not converge");
+            assert!(!reg.degenerate && !reg.low_fitness, "{method:?} flagged: {reg:?}");
+            assert!(reg.fitness > 0.99 && reg.rmse_m < 1e-4, "{method:?}: fitness {} rmse {}", reg.fitness, reg.rmse_m);
+        }
+    }
+}
+
+#[test]
+fn robust_kernels_and_rejections_still_recover_the_transform() {
+    let target_cloud = bumpy_surface(40, 2);
+    let truth = random_transform(0.05, 0.03, 7);
+    let mut source_cloud = target_cloud.clone();
+    source_cloud.transform(&truth.inverse());
+    let kernels = [
+        RobustKernel::Huber(0.05),
+        RobustKernel::Cauchy(0.05),
+        RobustKernel::GemanMcClure(0.05),
+        RobustKernel::Tukey(0.2),
+    ];
+    let prep = PrepareSettings::default();
+    for kernel in kernels {
+        for method in [Method::PointToPointGaussNewton, Method::PointToPlane, Method::Gicp] {
+            let s = RegistrationSettings { kernel, ..fine_settings(method) };
+            let reg = register_clouds(&source_cloud, &target_cloud, &Isometry3::identity(), &prep, &s).unwrap();
+            let (rot, trans) = pose_error(&reg.T_target_source, &truth);
+            assert!(rot < 1e-4 && trans < 1e-4, "{kernel:?} {method:?}: {rot} rad {trans} m");
+        }
+    }
+    let rejections = [
+        Rejection { colour_hs: true, ..Rejection::default() },
+        Rejection { trimmed_fraction: Some(0.1), ..Rejection::default() },
+        Rejection { normal_max_angle_rad: Some(0.5), ..Rejection::default() },
+    ];
+    for rejection in rejections {
+        let s = RegistrationSettings { rejection, colour_weight_sigma: Some(0.2), ..fine_settings(Method::Gicp) };
+        let reg = register_clouds(&source_cloud, &target_cloud, &Isometry3::identity(), &prep, &s).unwrap();
+        let (rot, trans) = pose_error(&reg.T_target_source, &truth);
+        assert!(rot < 1e-4 && trans < 1e-4, "{rejection:?}: {rot} rad {trans} m");
+    }
+    // The original method: SVD + HSI colour rejection, every 2nd point.
+    let reg = register_clouds(&source_cloud, &target_cloud, &Isometry3::identity(), &prep, &RegistrationSettings {
+        rotation_eps_rad: 1e-9,
+        translation_eps_m: 1e-9,
+        max_iterations: 200,
+        ..RegistrationSettings::original(2)
+    })
+    .unwrap();
+    let (rot, trans) = pose_error(&reg.T_target_source, &truth);
+    assert!(rot < 1e-4 && trans < 1e-4, "original: {rot} rad {trans} m");
+}
+
+#[test]
+fn a_plane_and_a_corridor_are_reported_degenerate() {
+    for corridor in [false, true] {
+        let cloud = planes(40, corridor, 3);
+        let truth = random_transform(0.0, 0.02, 4);
+        let mut source = cloud.clone();
+        source.transform(&truth.inverse());
+        for method in METHODS {
+            let reg = register_clouds(
+                &source,
+                &cloud,
+                &Isometry3::identity(),
+                &PrepareSettings::default(),
+                &fine_settings(method),
+            )
+            .unwrap();
+            assert!(reg.degenerate, "corridor={corridor} {method:?}: ratio {} not degenerate", reg.condition_ratio);
+        }
+    }
+    // And the bumpy surface is not.
+    let cloud = bumpy_surface(40, 5);
+    let reg =
+        register_clouds(&cloud, &cloud, &Isometry3::identity(), &PrepareSettings::default(), &fine_settings(Method::Gicp))
+            .unwrap();
+    assert!(!reg.degenerate, "ratio {}", reg.condition_ratio);
+}
+
+#[test]
+fn results_do_not_depend_on_the_thread_count() {
+    let target_cloud = bumpy_surface(60, 9);
+    let truth = random_transform(0.05, 0.05, 10);
+    let mut source_cloud = target_cloud.clone();
+    source_cloud.transform(&truth.inverse());
+    for method in METHODS {
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| {
+                let s = RegistrationSettings { max_iterations: 5, ..fine_settings(method) };
+                let prep = PrepareSettings { voxel_m: Some(0.03), ..PrepareSettings::default() };
+                register_clouds(&source_cloud, &target_cloud, &Isometry3::identity(), &prep, &s).unwrap()
+            })
+        };
+        let a = run(1);
+        let b = run(2);
+        let (rot, trans) = pose_error(&a.T_target_source, &b.T_target_source);
+        assert!(rot < 1e-9 && trans < 1e-9, "{method:?}: 1 vs 2 threads differ by {rot} rad {trans} m");
+        assert_eq!(a.inlier_count, b.inlier_count);
+        assert_eq!(a.iterations, b.iterations);
+    }
+}
+
+#[test]
+fn a_pyramid_widens_the_basin() {
+    let target_cloud = bumpy_surface(80, 11);
+    let truth = random_transform(0.15, 0.15, 12);
+    let mut source_cloud = target_cloud.clone();
+    source_cloud.transform(&truth.inverse());
+    let prep = PrepareSettings { voxel_m: Some(0.02), pyramid_factors: vec![4.0, 2.0], ..PrepareSettings::default() };
+    let source = PreparedCloud::new(&source_cloud, &prep).unwrap();
+    let target = PreparedCloud::new(&target_cloud, &prep).unwrap();
+    assert_eq!(source.levels().len(), 3);
+    let s = RegistrationSettings { use_pyramid: true, max_correspondence_m: 0.1, ..RegistrationSettings::default() };
+    let reg = register(&source, &target, &Isometry3::identity(), &s).unwrap();
+    let (rot, trans) = pose_error(&reg.T_target_source, &truth);
+    // Voxel centroids differ between the clouds, so the bound is a fraction of a voxel.
+    assert!(rot < 5e-3 && trans < 5e-3, "pyramid: {rot} rad {trans} m");
+}
