@@ -66,6 +66,18 @@ pub enum Error {
     /// A calibration is physically meaningless (non-positive focal length or baseline, ...).
     #[error("invalid stereo rig: {0}")]
     InvalidRig(String),
+    /// A ROS 2 bag (MCAP) message could not be read, decoded or paired.
+    #[error("{path}: topic '{topic}', message {index}: {message}")]
+    Bag {
+        /// The bag file or folder.
+        path: PathBuf,
+        /// The topic involved (empty when the problem concerns the whole file).
+        topic: String,
+        /// 0-based index of the message within its topic (0 when not tied to one message).
+        index: usize,
+        /// What is wrong and what to do about it.
+        message: String,
+    },
 }
 
 impl Error {

@@ -5,6 +5,7 @@
 //! Poses throughout slam-rs are `nalgebra::Isometry3<f64>`, camera-to-world
 //! (`T_world_camera`), camera axes x right, y down, z forward.
 
+pub mod bag;
 pub mod error;
 pub mod folder;
 pub mod frame;
