@@ -1,0 +1,35 @@
+//! Accuracy regression bounds on the shared Middlebury pairs (thresholds a little below measured values).
+
+mod common;
+
+use slam_disparity::{Matcher, MatcherParams, evaluate, load_scaled_disparity};
+
+fn score(name: &str, left: &str, gt: &str, scale: f32, num_disparities: u32) -> Option<slam_disparity::DisparityMetrics> {
+    let dir = common::data_dir()?.join("middlebury").join(name);
+    let l = slam_camera::image_io::load_frame_image(&dir.join(left)).unwrap();
+    let r = slam_camera::image_io::load_frame_image(&dir.join(left.replace("left", "right"))).unwrap();
+    let truth = load_scaled_disparity(&dir.join(gt), scale).unwrap();
+    let params = MatcherParams { num_disparities, ..MatcherParams::default() };
+    let disp = Matcher::new(params).unwrap().compute(&l, &r).unwrap();
+    let m = evaluate(&disp, &truth, None).unwrap();
+    eprintln!("{name}: {m:?}");
+    Some(m)
+}
+
+#[test]
+fn tsukuba_accuracy() {
+    let Some(m) = score("tsukuba", "left.ppm", "disp_left.pgm", 16.0, 16) else { return };
+    assert!(m.bad_2 < 3.5 && m.density > 85.0 && m.bad_2_all < 17.0, "{m:?}");
+}
+
+#[test]
+fn cones_accuracy() {
+    let Some(m) = score("cones", "left.png", "disp_left.png", 4.0, 64) else { return };
+    assert!(m.bad_2 < 3.3 && m.density > 71.0 && m.bad_2_all < 31.0, "{m:?}");
+}
+
+#[test]
+fn teddy_accuracy() {
+    let Some(m) = score("teddy", "left.png", "disp_left.png", 4.0, 64) else { return };
+    assert!(m.bad_2 < 6.2 && m.density > 66.0 && m.bad_2_all < 37.5, "{m:?}");
+}

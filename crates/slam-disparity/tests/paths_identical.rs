@@ -1,0 +1,81 @@
+//! Every SIMD path gives bit-identical results to the scalar reference, and bands do not change results.
+
+mod common;
+
+use image::GrayImage;
+use slam_disparity::{DisparityImage, Matcher, MatcherParams, Prefilter, SimdPath, SpeckleFilter, Subpixel};
+
+fn bits(d: &DisparityImage) -> Vec<u32> {
+    d.data_px.iter().map(|v| v.to_bits()).collect()
+}
+
+fn check_all_paths(params: MatcherParams, left: &GrayImage, right: &GrayImage) {
+    let mut reference = Matcher::new(params).unwrap().with_path(SimdPath::Scalar);
+    let want = reference.compute(left, right).unwrap();
+    assert!(want.density() > 0.05, "test scene must produce matches, got {}", want.density());
+    for path in SimdPath::available() {
+        let mut m = Matcher::new(params).unwrap().with_path(path);
+        let got = m.compute(left, right).unwrap();
+        assert_eq!(bits(&got), bits(&want), "{path:?} differs from scalar for {params:?}");
+        assert_eq!(m.last_cost(), reference.last_cost(), "{path:?} costs differ");
+        assert_eq!(bits(&m.last_right_disparity()), bits(&reference.last_right_disparity()));
+    }
+}
+
+/// A random image and a copy shifted by `d` with some noise, so costs have ties and near-ties.
+fn shifted_pair(w: u32, h: u32, d: u32, seed: u64) -> (GrayImage, GrayImage) {
+    let left = common::random_image(w, h, seed);
+    let noise = common::random_image(w, h, seed + 1);
+    let right = GrayImage::from_fn(w, h, |x, y| {
+        let src = (x + d).min(w - 1);
+        let v = left.get_pixel(src, y).0[0] / 4 * 4 + noise.get_pixel(x, y).0[0] % 3;
+        image::Luma([v])
+    });
+    // Quantising the left too creates exact cost ties.
+    let left = GrayImage::from_fn(w, h, |x, y| image::Luma([left.get_pixel(x, y).0[0] / 4 * 4]));
+    (left, right)
+}
+
+#[test]
+fn random_images_every_path_matches_scalar() {
+    let (l, r) = shifted_pair(97, 61, 5, 7);
+    let full = MatcherParams { num_disparities: 20, window_size: 7, min_disparity: -3, ..MatcherParams::default() };
+    check_all_paths(full, &l, &r);
+    check_all_paths(MatcherParams::raw(5, 16), &l, &r);
+    check_all_paths(MatcherParams { num_disparities: 33, subpixel: Subpixel::Parabola, ..full }, &l, &r);
+    check_all_paths(MatcherParams { prefilter: Prefilter::NormalizedResponse { cap: 40 }, ..full }, &l, &r);
+    // 255 * 15^2 fits u16 sums; 255 * 17^2 does not: the u32 kernel runs and must agree too.
+    check_all_paths(MatcherParams::raw(15, 24), &l, &r);
+    let wide = MatcherParams::raw(17, 24);
+    assert!(!Matcher::new(wide).unwrap().uses_u16_costs());
+    check_all_paths(wide, &l, &r);
+    check_all_paths(MatcherParams { uniqueness_ratio: 5, ..MatcherParams::raw(9, 1) }, &l, &r);
+}
+
+#[test]
+fn real_images_every_path_matches_scalar() {
+    let Some(dir) = common::data_dir() else { return };
+    let t = dir.join("middlebury/tsukuba");
+    let l = image::open(t.join("left.ppm")).unwrap().to_luma8();
+    let r = image::open(t.join("right.ppm")).unwrap().to_luma8();
+    check_all_paths(MatcherParams { num_disparities: 32, ..MatcherParams::default() }, &l, &r);
+    check_all_paths(MatcherParams::raw(11, 48), &l, &r);
+}
+
+#[test]
+fn bands_do_not_change_results() {
+    let (l, r) = shifted_pair(120, 90, 9, 3);
+    let params = MatcherParams {
+        num_disparities: 24,
+        speckle: Some(SpeckleFilter { max_size: 20, max_diff_px: 1.0 }),
+        ..MatcherParams::default()
+    };
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| Matcher::new(params).unwrap().compute(&l, &r).unwrap())
+    };
+    let one = run(1);
+    for threads in [2, 3, 7] {
+        assert_eq!(bits(&run(threads)), bits(&one), "{threads} bands");
+    }
+}
