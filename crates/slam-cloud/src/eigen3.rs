@@ -1,0 +1,96 @@
+//! Closed-form eigen-analysis of symmetric 3x3 matrices (covariances), in f64.
+//!
+//! An iterative solver costs about a microsecond per matrix; normal estimation needs one per
+//! point, so the trigonometric closed form is used instead (eigenvalues of `(C - qI)/p`).
+
+use nalgebra::{Matrix3, Vector3};
+
+/// Eigenvalues of a symmetric matrix, ascending.
+pub fn symmetric_eigenvalues(c: &Matrix3<f64>) -> [f64; 3] {
+    let p1 = c[(0, 1)].powi(2) + c[(0, 2)].powi(2) + c[(1, 2)].powi(2);
+    if p1 <= f64::EPSILON * (c[(0, 0)].abs() + c[(1, 1)].abs() + c[(2, 2)].abs()).powi(2) {
+        let mut d = [c[(0, 0)], c[(1, 1)], c[(2, 2)]];
+        d.sort_by(f64::total_cmp);
+        return d;
+    }
+    let q = c.trace() / 3.0;
+    let p2 = (c[(0, 0)] - q).powi(2) + (c[(1, 1)] - q).powi(2) + (c[(2, 2)] - q).powi(2) + 2.0 * p1;
+    let p = (p2 / 6.0).sqrt();
+    let b = (c - Matrix3::identity() * q) / p;
+    let r = (b.determinant() / 2.0).clamp(-1.0, 1.0);
+    let phi = r.acos() / 3.0;
+    let largest = q + 2.0 * p * phi.cos();
+    let smallest = q + 2.0 * p * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos();
+    let middle = 3.0 * q - largest - smallest;
+    [smallest, middle, largest]
+}
+
+/// A unit eigenvector of symmetric `c` for eigenvalue `lambda`: the longest cross product of
+/// two rows of `c - lambda I` (those rows span the orthogonal complement). Falls back to the
+/// axis of the smallest diagonal entry of `c - lambda I` when the eigenvalue is (near) triple.
+pub fn symmetric_eigenvector(c: &Matrix3<f64>, lambda: f64) -> Vector3<f64> {
+    let m = c - Matrix3::identity() * lambda;
+    let r0 = m.row(0).transpose();
+    let r1 = m.row(1).transpose();
+    let r2 = m.row(2).transpose();
+    let candidates = [r0.cross(&r1), r0.cross(&r2), r1.cross(&r2)];
+    let mut best = candidates[0];
+    let mut best_norm = best.norm_squared();
+    for cand in &candidates[1..] {
+        let n = cand.norm_squared();
+        if n > best_norm {
+            best = *cand;
+            best_norm = n;
+        }
+    }
+    if best_norm > 0.0 && best_norm.is_finite() {
+        return best / best_norm.sqrt();
+    }
+    // Degenerate: two rows parallel or zero; any vector orthogonal to the non-zero row works.
+    let row = [r0, r1, r2].into_iter().max_by(|a, b| a.norm_squared().total_cmp(&b.norm_squared()));
+    match row {
+        Some(r) if r.norm_squared() > 0.0 => {
+            let axis = if r.x.abs() < 0.9 * r.norm() { Vector3::x() } else { Vector3::y() };
+            r.cross(&axis).normalize()
+        }
+        _ => Vector3::z(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Rotation3, SymmetricEigen};
+
+    #[test]
+    fn matches_iterative_solver() {
+        let mut worst = 0.0f64;
+        for i in 0..200 {
+            let t = f64::from(i);
+            let rot = Rotation3::from_euler_angles(t * 0.3, t * 0.17 - 1.0, t * 0.05);
+            let d = Matrix3::from_diagonal(&Vector3::new(1e-6 * (t + 1.0), 0.5 + t * 0.01, 2.0 + (t * 0.7).sin()));
+            let c = rot.matrix() * d * rot.matrix().transpose();
+            let ev = symmetric_eigenvalues(&c);
+            let reference = SymmetricEigen::new(c);
+            let mut want: Vec<f64> = reference.eigenvalues.iter().copied().collect();
+            want.sort_by(f64::total_cmp);
+            for k in 0..3 {
+                assert!((ev[k] - want[k]).abs() < 1e-9, "{ev:?} vs {want:?}");
+            }
+            let v = symmetric_eigenvector(&c, ev[0]);
+            // The true smallest eigenvector is the rotated z axis... of the smallest diagonal = x.
+            let truth = rot * Vector3::x();
+            worst = worst.max(1.0 - v.dot(&truth).abs());
+        }
+        assert!(worst < 1e-9, "worst 1-|cos| = {worst}");
+    }
+
+    #[test]
+    fn diagonal_and_isotropic() {
+        let c = Matrix3::from_diagonal(&Vector3::new(3.0, 1.0, 2.0));
+        assert_eq!(symmetric_eigenvalues(&c), [1.0, 2.0, 3.0]);
+        assert!((symmetric_eigenvector(&c, 1.0).abs() - Vector3::y()).norm() < 1e-12);
+        let v = symmetric_eigenvector(&Matrix3::identity(), 1.0);
+        assert!((v.norm() - 1.0).abs() < 1e-12);
+    }
+}
