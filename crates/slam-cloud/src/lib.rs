@@ -4,6 +4,7 @@
 pub mod aabb;
 pub mod eigen3;
 pub mod error;
+pub mod io;
 pub mod neighbours;
 pub mod normals;
 pub mod point_cloud;
