@@ -7,16 +7,23 @@
 //! by a killed recorder yields what it holds up to the cut, plus a warning.
 
 pub mod cdr;
+pub mod encode;
 pub mod encoding;
 pub mod files;
 pub mod image_msg;
 pub mod info;
 pub mod messages;
+pub mod record;
 pub mod scan;
+pub mod schemas;
 pub mod source;
 pub mod topics;
+pub mod writer;
 
 pub use files::bag_files;
 pub use info::{BagInfo, StereoPairInfo, TopicInfo, bag_info};
 pub use source::{BagOptions, BagStereoSource};
 pub use topics::{StereoTopics, choose_stereo_topics};
+pub use encode::OccupancyGridData;
+pub use record::{RecordSummary, record_source};
+pub use writer::{BagCompression, BagWriter, BagWriterOptions};

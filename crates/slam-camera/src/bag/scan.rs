@@ -413,7 +413,16 @@ impl McapScanner {
                             self.decompress_chunk(record, uncompressed_size, at)?;
                         }
                     }
-                    OP_DATA_END | OP_FOOTER => self.position = Position::Done,
+                    OP_DATA_END | OP_FOOTER => {
+                        self.position = Position::Done;
+                        if !map.ends_with(MCAP_MAGIC) {
+                            self.warnings.push(format!(
+                                "{}: the summary after byte {at} is incomplete (file not closed cleanly?): all {} messages were read",
+                                self.path.display(),
+                                self.messages_read
+                            ));
+                        }
+                    }
                     _ => self.handle_record(op, body, at)?,
                 }
             }

@@ -220,8 +220,12 @@ mod tests {
         let mut more = topics.clone();
         more.push(t("/cam0/image", IMAGE_TYPE));
         more.push(t("/cam1/image", IMAGE_TYPE));
+        // Only one pair is rectified: it wins.
+        assert_eq!(choose_stereo_topics(&more, None, None).unwrap().left, "/stereo/left/image_rect");
+        more.push(t("/cam0/image_rect", IMAGE_TYPE));
+        more.push(t("/cam1/image_rect", IMAGE_TYPE));
         let err = choose_stereo_topics(&more, None, None).unwrap_err();
-        assert!(err.contains("several") && err.contains("/cam0/image"), "{err}");
+        assert!(err.contains("several") && err.contains("/cam0/image_rect"), "{err}");
         let s = choose_stereo_topics(&more, Some("/cam0/image"), None).unwrap();
         assert_eq!((s.right.as_str(), s.left_camera_info), ("/cam1/image", None));
         let err = choose_stereo_topics(&[t("/imu", "sensor_msgs/msg/Imu")], None, None).unwrap_err();
