@@ -24,7 +24,8 @@ fn frames() -> Result<(Vec<StereoFrame>, StereoRig, &'static str), Box<dyn std::
     let mut out = Vec::new();
     for i in 0..3 {
         let img = |s: u32| image::GrayImage::from_fn(64, 48, |x, y| image::Luma([((x + s) * 3 + y) as u8]));
-        let mut f = StereoFrame::new(i, i as f64, FrameImage::Gray(img(i as u32)), FrameImage::Gray(img(i as u32 + 2)))?;
+        let mut f =
+            StereoFrame::new(i, i as f64, FrameImage::Gray(img(i as u32)), FrameImage::Gray(img(i as u32 + 2)))?;
         f.ground_truth = Some(Isometry3::translation(0.0, 0.0, i as f64));
         out.push(f);
     }
@@ -50,7 +51,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         w.write_camera_info("/kitti/right/camera_info", t, "kitti_right", &rig, true)?;
         // Use the ground truth, tilted a little so the rotation is not the identity.
         let tilt = UnitQuaternion::from_euler_angles(0.01 * f.index as f64, 0.2, -0.05);
-        let pose = f.ground_truth.unwrap_or_else(Isometry3::identity) * Isometry3::from_parts(Translation3::identity(), tilt);
+        let pose =
+            f.ground_truth.unwrap_or_else(Isometry3::identity) * Isometry3::from_parts(Translation3::identity(), tilt);
         w.write_tf("/tf", t, "world", "kitti_left", &pose)?;
         w.write_pose("/kitti/pose", t, "world", &pose)?;
         poses.push((t, pose));

@@ -1,5 +1,7 @@
 //! Bad bags give errors that name the topic and message index (and never panic).
 
+#![allow(clippy::unwrap_used)]
+
 use std::path::Path;
 
 use image::{GrayImage, Luma};
@@ -48,7 +50,8 @@ fn unknown_encoding_names_topic_and_message_index() {
     let tmp = tempfile::tempdir().unwrap();
     let path = tmp.path().join("yuv.mcap");
     write_bag(&path, 3, |i, w, t| {
-        let msg = if i == 1 { raw_image(t, "yuv422", 8, 6, 16, &[0; 96]) } else { raw_image(t, "mono8", 8, 6, 8, &[9; 48]) };
+        let msg =
+            if i == 1 { raw_image(t, "yuv422", 8, 6, 16, &[0; 96]) } else { raw_image(t, "mono8", 8, 6, 8, &[9; 48]) };
         w.write_cdr("/s/right/image", IMAGE, t, &msg).unwrap();
     });
     let results: Vec<_> = BagStereoSource::open(&path).unwrap().collect();

@@ -1,13 +1,18 @@
 //! Reading real bags: the rosbag2-written files are listed as they are, and the KITTI bag
 //! written by an independent writer decodes to the KITTI frames and calibration.
 
+#![allow(clippy::unwrap_used)]
+
 use slam_camera::bag::{BagStereoSource, bag_info};
 use slam_camera::{StereoRig, StereoSource, open_kitti, require_data};
 
 /// Expected (topic, type, count) of each rosbag2 file. Counted independently with the Python
 /// `mcap` reader (`make_reader(f).iter_messages()`), and equal to the summary statistics
 /// (`channel_message_counts`) the recorder wrote; topics declared without messages count 0.
-const ROSBAG2_FILES: [(&str, &[(&str, &str, u64)]); 3] = [
+/// (topic, message type, message count) rows of one file.
+type Topics = &'static [(&'static str, &'static str, u64)];
+
+const ROSBAG2_FILES: [(&str, Topics); 3] = [
     (
         "mcap/ros2_cdr_test.mcap",
         &[("/array_topic", "test_msgs/msg/Arrays", 4), ("/test_topic", "test_msgs/msg/BasicTypes", 3)],

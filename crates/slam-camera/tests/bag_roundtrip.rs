@@ -1,6 +1,8 @@
 //! Writing bags and reading them back: KITTI re-recorded, every compression, split rosbag2
 //! folders, files cut short at many offsets, and random corruption (never a panic).
 
+#![allow(clippy::unwrap_used)]
+
 use std::path::Path;
 
 use image::{GrayImage, Luma, Rgb, RgbImage};
@@ -161,8 +163,11 @@ fn files_cut_short_yield_the_complete_frames_before_the_cut() {
         let ends = chunk_ends(&bytes);
         let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
         let channel_of = |topic: &str| *summary.channels.iter().find(|c| c.1.topic == topic).unwrap().0;
-        let (left, right, right_info) =
-            (channel_of("/cam/left/image_raw"), channel_of("/cam/right/image_raw"), channel_of("/cam/right/camera_info"));
+        let (left, right, right_info) = (
+            channel_of("/cam/left/image_raw"),
+            channel_of("/cam/right/image_raw"),
+            channel_of("/cam/right/camera_info"),
+        );
         let cut_path = tmp.path().join("cut.mcap");
         let step = (bytes.len() / 37).max(1);
         let mut seen_counts = std::collections::BTreeSet::new();

@@ -150,7 +150,10 @@ impl<'a> CdrReader<'a> {
         if n.saturating_mul(element_size.max(1)) > self.remaining() {
             return Err(self.err(
                 field,
-                format!("sequence of {n} elements does not fit in the {} bytes left (corrupt length?)", self.remaining()),
+                format!(
+                    "sequence of {n} elements does not fit in the {} bytes left (corrupt length?)",
+                    self.remaining()
+                ),
             ));
         }
         Ok(n)

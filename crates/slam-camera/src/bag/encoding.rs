@@ -145,7 +145,7 @@ fn demosaic_bilinear(mosaic: &[u8], w: usize, h: usize, tile: [Site; 4]) -> Vec<
             }
             let base = (y * w + x) * 3;
             for c in 0..3 {
-                let v = if count[c] == 0 { 0 } else { (sum[c] + count[c] / 2) / count[c] };
+                let v = (sum[c] + count[c] / 2).checked_div(count[c]).unwrap_or(0);
                 if let Some(slot) = out.get_mut(base + c) {
                     *slot = v.min(255) as u8;
                 }

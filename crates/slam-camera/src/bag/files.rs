@@ -57,7 +57,11 @@ fn files_from_metadata(metadata: &Path, dir: &Path) -> Result<Vec<PathBuf>> {
         if file.extension().is_some_and(|e| e == "mcap") {
             files.push(file);
         } else {
-            return Err(Error::parse(metadata, line, format!("bag file {name} is not MCAP (only MCAP storage is read)")));
+            return Err(Error::parse(
+                metadata,
+                line,
+                format!("bag file {name} is not MCAP (only MCAP storage is read)"),
+            ));
         }
     }
     Ok(files)

@@ -10,7 +10,9 @@ pub fn image_stamp(schema_name: &str, data: &[u8]) -> Result<RosTime, String> {
         IMAGE_TYPE | COMPRESSED_IMAGE_TYPE => {
             RosHeader::decode_prefix(data).map(|h| h.stamp).map_err(|e| format!("{schema_name} header: {e}"))
         }
-        other => Err(format!("unsupported image message type '{other}' (supported: {IMAGE_TYPE}, {COMPRESSED_IMAGE_TYPE})")),
+        other => {
+            Err(format!("unsupported image message type '{other}' (supported: {IMAGE_TYPE}, {COMPRESSED_IMAGE_TYPE})"))
+        }
     }
 }
 

@@ -20,10 +20,10 @@ pub mod source;
 pub mod topics;
 pub mod writer;
 
+pub use encode::OccupancyGridData;
 pub use files::bag_files;
 pub use info::{BagInfo, StereoPairInfo, TopicInfo, bag_info};
+pub use record::{RecordSummary, record_source};
 pub use source::{BagOptions, BagStereoSource};
 pub use topics::{StereoTopics, choose_stereo_topics};
-pub use encode::OccupancyGridData;
-pub use record::{RecordSummary, record_source};
 pub use writer::{BagCompression, BagWriter, BagWriterOptions};

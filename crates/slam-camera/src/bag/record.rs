@@ -38,7 +38,7 @@ pub fn record_source(
     let mut writer = BagWriter::create_with(out, BagWriterOptions::default())?;
     let mut summary = RecordSummary::default();
     let mut failure = None;
-    while let Some(item) = source.next() {
+    for item in &mut *source {
         let frame = match item {
             Ok(f) => f,
             Err(e) => {

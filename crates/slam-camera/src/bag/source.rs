@@ -176,7 +176,12 @@ impl BagStereoSource {
         for info in [&topics.left_camera_info, &topics.right_camera_info].into_iter().flatten() {
             let ty = schema_of(info);
             if ty != CAMERA_INFO_TYPE {
-                return Err(bag_error(path, info, 0, format!("camera info topic has type '{ty}', not {CAMERA_INFO_TYPE}")));
+                return Err(bag_error(
+                    path,
+                    info,
+                    0,
+                    format!("camera info topic has type '{ty}', not {CAMERA_INFO_TYPE}"),
+                ));
             }
         }
         let frame_count = channels.summary_counts.as_ref().and_then(|c| {

@@ -136,7 +136,12 @@ pub fn choose_stereo_topics(
             match partners.as_slice() {
                 [p] if is_left => (given.to_string(), p.to_string()),
                 [p] => (p.to_string(), given.to_string()),
-                _ => return Err(format!("cannot find the partner of image topic {given}: set both topics; {}", listing())),
+                _ => {
+                    return Err(format!(
+                        "cannot find the partner of image topic {given}: set both topics; {}",
+                        listing()
+                    ));
+                }
             }
         }
         (None, None) => {
@@ -161,7 +166,12 @@ pub fn choose_stereo_topics(
             }
             match pairs.as_slice() {
                 [(l, r)] => (l.clone(), r.clone()),
-                [] => return Err(format!("no left/right pair of image topics found: set left_topic and right_topic; {}", listing())),
+                [] => {
+                    return Err(format!(
+                        "no left/right pair of image topics found: set left_topic and right_topic; {}",
+                        listing()
+                    ));
+                }
                 many => {
                     let names: Vec<String> = many.iter().map(|(l, r)| format!("{l} + {r}")).collect();
                     return Err(format!(

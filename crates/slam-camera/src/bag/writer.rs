@@ -115,7 +115,9 @@ impl BagWriter {
             Some(&id) => id,
             None => {
                 let text = schemas::definition(type_name).unwrap_or_default();
-                let id = writer.add_schema(type_name, "ros2msg", text.as_bytes()).map_err(|e| mcap_error(&path, topic, e))?;
+                let id = writer
+                    .add_schema(type_name, "ros2msg", text.as_bytes())
+                    .map_err(|e| mcap_error(&path, topic, e))?;
                 self.schema_ids.insert(type_name, id);
                 id
             }
@@ -130,8 +132,12 @@ impl BagWriter {
     fn write_message(&mut self, topic: &str, type_name: &'static str, stamp: RosTime, data: &[u8]) -> Result<()> {
         let channel_id = self.channel(topic, type_name)?;
         let sequence = self.sequences.entry(channel_id).or_insert(0);
-        let header =
-            mcap::records::MessageHeader { channel_id, sequence: *sequence, log_time: log_time(stamp), publish_time: log_time(stamp) };
+        let header = mcap::records::MessageHeader {
+            channel_id,
+            sequence: *sequence,
+            log_time: log_time(stamp),
+            publish_time: log_time(stamp),
+        };
         *sequence = sequence.wrapping_add(1);
         let path = self.path.clone();
         let writer = self.writer.as_mut().ok_or_else(|| finished(&path))?;
@@ -258,5 +264,10 @@ fn finished(path: &Path) -> Error {
 }
 
 fn mcap_error(path: &Path, topic: &str, e: mcap::McapError) -> Error {
-    Error::Bag { path: path.to_path_buf(), topic: topic.to_string(), index: 0, message: format!("cannot write MCAP: {e}") }
+    Error::Bag {
+        path: path.to_path_buf(),
+        topic: topic.to_string(),
+        index: 0,
+        message: format!("cannot write MCAP: {e}"),
+    }
 }
