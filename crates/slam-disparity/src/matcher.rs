@@ -5,7 +5,7 @@ use rayon::prelude::*;
 use crate::disparity_image::DisparityImage;
 use crate::error::{Error, Result};
 use crate::input::{GrayView, StereoInput};
-use crate::kernel::{self, LANES, RowShape, SimdPath, WtaResult};
+use crate::kernel::{self, RowShape, SimdPath, WtaResult};
 use crate::params::{MatcherParams, Prefilter, Subpixel};
 use crate::prefilter;
 use crate::speckle::{SpeckleScratch, filter_speckles};
@@ -180,8 +180,7 @@ impl Matcher {
         if x_lo >= x_hi {
             return Err(too_wide("disparity range wider than the image"));
         }
-        let d_count = p.num_disparities as usize;
-        let dp = d_count.div_ceil(LANES) * LANES;
+        let shape = RowShape::new(p.num_disparities as usize, radius, p.uniqueness_ratio);
         Ok(Geometry {
             width: w as usize,
             height: h as usize,
@@ -189,7 +188,7 @@ impl Matcher {
             max_d,
             x_lo: x_lo as usize,
             x_hi: x_hi as usize,
-            shape: RowShape { dp, d_count, radius, uniqueness_ratio: p.uniqueness_ratio },
+            shape,
             max_cost: p.prefilter.max_pixel_difference() * m * m,
         })
     }
@@ -215,7 +214,14 @@ impl Matcher {
                 Prefilter::XSobel { cap } => cap,
                 _ => 31,
             };
-            prefilter::texture_magnitude(left, cap, &mut self.texture);
+            if matches!(p.prefilter, Prefilter::XSobel { .. }) {
+                // The left response is already there: only its magnitude is needed.
+                self.texture.clear();
+                self.texture.extend_from_slice(&self.left_pre);
+                prefilter::shifted_to_magnitude(cap, &mut self.texture);
+            } else {
+                prefilter::texture_magnitude(left, cap, &mut self.texture);
+            }
             Some(&self.texture[..])
         } else {
             None

@@ -9,21 +9,48 @@ pub fn xsobel_clipped(src: &GrayView<'_>, cap: u8, dst: &mut Vec<u8>) {
     let (w, h) = (src.width as usize, src.height as usize);
     dst.clear();
     dst.resize(w * h, 0);
-    let cap_i = i32::from(cap);
-    dst.par_chunks_mut(w.max(1)).enumerate().for_each(|(y, out)| {
+    if w == 0 || h == 0 {
+        return;
+    }
+    dst.par_chunks_mut(w).enumerate().for_each(|(y, out)| {
         let up = src.row(y.saturating_sub(1));
         let mid = src.row(y);
         let down = src.row((y + 1).min(h - 1));
-        for (x, o) in out.iter_mut().enumerate() {
-            let xl = x.saturating_sub(1);
-            let xr = (x + 1).min(w - 1);
-            let g = |row: &[u8]| {
-                i32::from(row.get(xr).copied().unwrap_or(0)) - i32::from(row.get(xl).copied().unwrap_or(0))
-            };
-            let v = g(up) + 2 * g(mid) + g(down);
-            *o = (v.clamp(-cap_i, cap_i) + cap_i) as u8;
-        }
+        xsobel_row(up, mid, down, cap, out);
     });
+}
+
+/// One row of [`xsobel_clipped`]; all slices have the row's width.
+fn xsobel_row(up: &[u8], mid: &[u8], down: &[u8], cap: u8, out: &mut [u8]) {
+    let w = out.len();
+    if up.len() < w || mid.len() < w || down.len() < w {
+        return;
+    }
+    let cap_i = i16::from(cap);
+    let clip = |v: i16| (v.clamp(-cap_i, cap_i) + cap_i) as u8;
+    let at = |r: &[u8], x: usize| i16::from(r[x]);
+    let grad = |xl: usize, xr: usize| {
+        (at(up, xr) - at(up, xl)) + 2 * (at(mid, xr) - at(mid, xl)) + (at(down, xr) - at(down, xl))
+    };
+    if w < 3 {
+        for (x, o) in out.iter_mut().enumerate() {
+            *o = clip(grad(x.saturating_sub(1), (x + 1).min(w - 1)));
+        }
+        return;
+    }
+    out[0] = clip(grad(0, 1));
+    out[w - 1] = clip(grad(w - 2, w - 1));
+    // Interior: written as zipped slices so the compiler vectorises it.
+    let n = w - 2;
+    let (ul, ur) = (&up[..n], &up[2..w]);
+    let (ml, mr) = (&mid[..n], &mid[2..w]);
+    let (dl, dr) = (&down[..n], &down[2..w]);
+    for (i, o) in out[1..w - 1].iter_mut().enumerate() {
+        let v = (i16::from(ur[i]) - i16::from(ul[i]))
+            + 2 * (i16::from(mr[i]) - i16::from(ml[i]))
+            + (i16::from(dr[i]) - i16::from(dl[i]));
+        *o = clip(v);
+    }
 }
 
 /// Intensity minus its 9x9 mean (borders clamped), clipped to `[-cap, cap]` and shifted to `[0, 2 cap]`.
@@ -66,7 +93,12 @@ pub fn normalized_response(src: &GrayView<'_>, cap: u8, integral: &mut Vec<u32>,
 /// Per-pixel texture: |x-Sobel| clipped to `cap` (the window sum of this is compared with the texture threshold).
 pub fn texture_magnitude(src: &GrayView<'_>, cap: u8, dst: &mut Vec<u8>) {
     xsobel_clipped(src, cap, dst);
-    dst.par_iter_mut().for_each(|v| *v = v.abs_diff(cap));
+    shifted_to_magnitude(cap, dst);
+}
+
+/// Turns a shifted response (`[0, 2 cap]`) into its magnitude `|v - cap|` in place.
+pub fn shifted_to_magnitude(cap: u8, values: &mut [u8]) {
+    values.iter_mut().for_each(|v| *v = v.abs_diff(cap));
 }
 
 #[cfg(test)]

@@ -95,6 +95,32 @@ pub struct RowShape {
     pub radius: usize,
     /// Uniqueness ratio in percent (0 disables).
     pub uniqueness_ratio: u32,
+    /// `ceil(2^32 / (100 - uniqueness_ratio))`, precomputed by [`RowShape::new`] (0 when disabled).
+    pub uniqueness_magic: u64,
+}
+
+impl RowShape {
+    /// Shape of `d_count` disparities (padded to [`LANES`]) and a window of `radius`.
+    pub fn new(d_count: usize, radius: usize, uniqueness_ratio: u32) -> Self {
+        let ratio = uniqueness_ratio.min(99);
+        let uniqueness_magic = if ratio == 0 { 0 } else { (1u64 << 32).div_ceil(u64::from(100 - ratio)) };
+        Self { dp: d_count.div_ceil(LANES) * LANES, d_count, radius, uniqueness_ratio: ratio, uniqueness_magic }
+    }
+
+    /// [`uniqueness_threshold`] without a division: exact for `best * 100 < 2^25` (every cost a 31x31 window
+    /// of 8-bit differences can reach), falling back to the division above that.
+    #[inline(always)]
+    pub fn uniqueness_threshold(&self, best: u32) -> Option<u32> {
+        if self.uniqueness_magic == 0 || best == 0 {
+            return None;
+        }
+        let x = u64::from(best) * 100 - 1;
+        if x >= 1 << 25 {
+            return uniqueness_threshold(best, self.uniqueness_ratio);
+        }
+        // floor(x / den) = (x * ceil(2^32 / den)) >> 32 for x < 2^25 and den <= 2^7.
+        Some(((x * self.uniqueness_magic) >> 32) as u32)
+    }
 }
 
 /// Largest cost any `u16` path may produce: 0xFFFF is reserved for padding lanes.
@@ -228,5 +254,15 @@ mod tests {
         }
         assert_eq!(uniqueness_threshold(0, 15), None);
         assert_eq!(uniqueness_threshold(10, 0), None);
+    }
+
+    #[test]
+    fn division_free_threshold_is_exact() {
+        for ratio in [0u32, 1, 5, 15, 33, 50, 77, 99] {
+            let shape = RowShape::new(64, 4, ratio);
+            for best in (0..300_000u32).step_by(7).chain([1, 2, 3, 335_544, 335_545, 1 << 30]) {
+                assert_eq!(shape.uniqueness_threshold(best), uniqueness_threshold(best, ratio), "ratio {ratio} best {best}");
+            }
+        }
     }
 }

@@ -2,7 +2,7 @@
 
 use std::arch::aarch64::*;
 
-use super::{LANES, RowShape, WtaResult, finish_u16, uniqueness_threshold};
+use super::{LANES, RowShape, WtaResult, finish_u16};
 
 /// # Safety
 /// NEON must be available; `colsum` holds `l_add.len() * dp` lanes, `r_add` (and `sub`'s right row) at least
@@ -70,7 +70,7 @@ pub unsafe fn row_wta_neon(shape: RowShape, colsum: &[u16], sums: &mut [u16], ou
                 }
             }
             let mut r = finish_u16(shape, costs, k);
-            if let Some(t) = uniqueness_threshold(r.cost, shape.uniqueness_ratio) {
+            if let Some(t) = shape.uniqueness_threshold(r.cost) {
                 r.unique = !costs.iter().take(dc).enumerate().any(|(j, &c)| j.abs_diff(k) > 1 && u32::from(c) <= t);
             }
             *o = r;

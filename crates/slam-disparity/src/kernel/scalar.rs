@@ -1,6 +1,6 @@
 //! The portable reference kernels (u32 window sums).
 
-use super::{RowShape, WtaResult, uniqueness_threshold};
+use super::{RowShape, WtaResult};
 
 /// See [`super::update_colsums`].
 pub fn update_colsums(colsum: &mut [u16], dp: usize, l_add: &[u8], r_add: &[u8], sub: Option<(&[u8], &[u8])>) {
@@ -51,7 +51,7 @@ pub fn row_wta(shape: RowShape, colsum: &[u16], sums: &mut Vec<u32>, out: &mut [
             }
         }
         let lane = |j: Option<usize>| j.and_then(|j| costs.get(j)).copied().unwrap_or(u32::MAX);
-        let unique = match uniqueness_threshold(best, shape.uniqueness_ratio) {
+        let unique = match shape.uniqueness_threshold(best) {
             None => true,
             Some(t) => !costs.iter().enumerate().any(|(j, &c)| j.abs_diff(k) > 1 && c <= t),
         };

@@ -2,7 +2,7 @@
 
 use std::arch::x86_64::*;
 
-use super::{LANES, RowShape, WtaResult, finish_u16, uniqueness_threshold};
+use super::{LANES, RowShape, WtaResult, finish_u16};
 
 /// `|a - b|` of unsigned bytes.
 #[inline(always)]
@@ -92,15 +92,26 @@ fn pad_mask(shape: RowShape) -> [u16; LANES] {
     m
 }
 
-/// Uniqueness of the winner `k` given the number of lanes (all, masked) at or below the threshold.
-fn unique_from_count(shape: RowShape, costs: &[u16], k: usize, t: u32, count: u32) -> bool {
-    let mut near = 0u32;
-    for j in k.saturating_sub(1)..=(k + 1).min(shape.d_count - 1) {
-        if costs.get(j).is_some_and(|&c| u32::from(c) <= t) {
-            near += 1;
+/// The `movemask_epi8` bits (2 per 16-bit lane) of lanes `k - 1 ..= k + 1` within the 16 lanes from `base`.
+#[inline(always)]
+fn near_bits(base: usize, k: usize) -> u32 {
+    // Bits [s, s + 6) with s = 2 (k - 1 - base), clipped to [0, 32); computed without branches.
+    let t = 2 * (k as i64 - base as i64) + 4; // = s + 6
+    let inside = (0..=38).contains(&t);
+    let m = (0x3Fu64 << t.clamp(0, 38)) >> 6;
+    if inside { m as u32 } else { 0 }
+}
+
+/// Clears, in a `movemask_epi8` of 16-bit lanes starting at lane `base`, the bits of lanes `k - 1 ..= k + 1`.
+#[inline(always)]
+fn clear_near_lanes(bits: u32, base: usize, lanes: usize, k: usize) -> u32 {
+    let mut out = bits;
+    for j in k.saturating_sub(1)..=k + 1 {
+        if j >= base && j < base + lanes {
+            out &= !(3u32 << (2 * (j - base)));
         }
     }
-    count <= near
+    out
 }
 
 /// # Safety
@@ -146,33 +157,33 @@ pub unsafe fn row_wta_avx2(shape: RowShape, colsum: &[u16], sums: &mut [u16], ou
             let m128 = _mm_min_epu16(_mm256_castsi256_si128(minv_real), _mm256_extracti128_si256(minv_real, 1));
             let best = (_mm_cvtsi128_si32(_mm_minpos_epu16(m128)) & 0xFFFF) as u16;
             let bv = _mm256_set1_epi16(best as i16);
-            let mut k = 0usize;
+            // Branch-free search of the first lane holding the minimum (the group is unpredictable).
+            let mut k = usize::MAX;
             for g in 0..groups {
                 let mut v = _mm256_loadu_si256(sp.add(g * LANES) as *const __m256i);
                 if g == groups - 1 {
                     v = _mm256_or_si256(v, mask);
                 }
                 let bits = _mm256_movemask_epi8(_mm256_cmpeq_epi16(v, bv)) as u32;
-                if bits != 0 {
-                    k = g * LANES + (bits.trailing_zeros() / 2) as usize;
-                    break;
-                }
+                let cand = g * LANES + (bits.trailing_zeros() / 2) as usize;
+                k = if k == usize::MAX && bits != 0 { cand } else { k };
             }
+            let k = if k == usize::MAX { 0 } else { k };
             let costs = std::slice::from_raw_parts(sp as *const u16, dp);
             let mut r = finish_u16(shape, costs, k);
-            if let Some(t) = uniqueness_threshold(r.cost, shape.uniqueness_ratio) {
+            if let Some(t) = shape.uniqueness_threshold(r.cost) {
                 let tv = _mm256_set1_epi16(t.min(0xFFFE) as u16 as i16);
                 let zero = _mm256_setzero_si256();
-                let mut count = 0u32;
+                let mut far = 0u32;
                 for g in 0..groups {
                     let mut v = _mm256_loadu_si256(sp.add(g * LANES) as *const __m256i);
                     if g == groups - 1 {
                         v = _mm256_or_si256(v, mask);
                     }
-                    let le = _mm256_cmpeq_epi16(_mm256_subs_epu16(v, tv), zero);
-                    count += (_mm256_movemask_epi8(le) as u32).count_ones() / 2;
+                    let le = _mm256_movemask_epi8(_mm256_cmpeq_epi16(_mm256_subs_epu16(v, tv), zero)) as u32;
+                    far |= le & !near_bits(g * LANES, k);
                 }
-                r.unique = unique_from_count(shape, costs, k, t, count);
+                r.unique = far == 0;
             }
             *o = r;
         }
@@ -249,18 +260,33 @@ pub unsafe fn row_wta_sse2(shape: RowShape, colsum: &[u16], sums: &mut [u16], ou
             }
             let costs = std::slice::from_raw_parts(sp as *const u16, dp);
             let mut r = finish_u16(shape, costs, k);
-            if let Some(t) = uniqueness_threshold(r.cost, shape.uniqueness_ratio) {
+            if let Some(t) = shape.uniqueness_threshold(r.cost) {
                 let tv = _mm_set1_epi16(t.min(0xFFFE) as u16 as i16);
                 let zero = _mm_setzero_si128();
-                let mut count = 0u32;
                 for v in 0..vecs {
                     let x = masked(v, _mm_loadu_si128(sp.add(v * 8) as *const __m128i));
-                    let le = _mm_cmpeq_epi16(_mm_subs_epu16(x, tv), zero);
-                    count += (_mm_movemask_epi8(le) as u32).count_ones() / 2;
+                    let le = _mm_movemask_epi8(_mm_cmpeq_epi16(_mm_subs_epu16(x, tv), zero)) as u32;
+                    if clear_near_lanes(le, v * 8, 8, k) != 0 {
+                        r.unique = false;
+                        break;
+                    }
                 }
-                r.unique = unique_from_count(shape, costs, k, t, count);
             }
             *o = r;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn near_bits_cover_the_winner_and_its_neighbours() {
+        for k in 0..64usize {
+            for base in (0..64).step_by(16) {
+                assert_eq!(near_bits(base, k), !clear_near_lanes(u32::MAX, base, 16, k), "k {k} base {base}");
+            }
         }
     }
 }
