@@ -123,7 +123,7 @@ fn shade_pixel_among(
 }
 
 /// Renders one view into `rgb` (row-major, 3 bytes per pixel) and, when given, its depth in
-/// `depth_m` (NaN for misses), adding seeded Gaussian noise of `noise_sigma` grey levels.
+/// `depth_m` (NaN for misses), adding seeded (near-)Gaussian noise of `noise_sigma` grey levels.
 #[allow(non_snake_case)]
 pub(crate) fn render_view(
     scene: &Scene,
@@ -138,7 +138,6 @@ pub(crate) fn render_view(
     let candidates = scene.view_candidates(rig, T_world_camera);
     let render_row = |v: usize, row: &mut [u8], depth_row: Option<&mut [f32]>| {
         let mut rng = ChaCha8Rng::seed_from_u64(mix64(noise_seed ^ mix64(v as u64)));
-        let mut spare: Option<f64> = None;
         let mut depth_row = depth_row;
         for (u, px) in row.chunks_exact_mut(3).enumerate() {
             let (colour, depth) = match shade_pixel_among(&candidates, scene, rig, T_world_camera, u as f64, v as f64) {
@@ -150,7 +149,7 @@ pub(crate) fn render_view(
             }
             for (dst, src) in px.iter_mut().zip(colour) {
                 *dst = if noise_sigma > 0.0 {
-                    let n = gaussian(&mut rng, &mut spare);
+                    let n = gaussian(&mut rng);
                     (f64::from(src) + noise_sigma * n + 0.5).clamp(0.0, 255.0) as u8
                 } else {
                     src
@@ -167,17 +166,13 @@ pub(crate) fn render_view(
     }
 }
 
-/// Standard normal sample (Box-Muller, both values used).
-fn gaussian(rng: &mut ChaCha8Rng, spare: &mut Option<f64>) -> f64 {
-    if let Some(s) = spare.take() {
-        return s;
-    }
-    let u1: f64 = 1.0 - rng.random::<f64>(); // (0, 1]
-    let u2: f64 = rng.random::<f64>();
-    let r = (-2.0 * u1.ln()).sqrt();
-    let (s, c) = (std::f64::consts::TAU * u2).sin_cos();
-    *spare = Some(r * s);
-    r * c
+/// An approximately standard normal sample: the sum of four 16-bit uniforms, centred and
+/// scaled to unit variance (Irwin-Hall; tails end at 3.46 sigma), one `u64` per sample.
+fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
+    const SCALE: f64 = 1.732_050_807_568_877_2 / 65536.0; // sqrt(3) / 2^16
+    let bits = rng.random::<u64>();
+    let sum = (bits & 0xFFFF) + ((bits >> 16) & 0xFFFF) + ((bits >> 32) & 0xFFFF) + (bits >> 48);
+    (sum as f64 + 2.0 - 2.0 * 65536.0) * SCALE
 }
 
 /// Renders a stereo pair seen by a rig with the left camera at `T_world_camera`.
@@ -224,4 +219,21 @@ pub fn occlusion_mask(scene: &Scene, rig: &StereoRig, T_world_camera: &Isometry3
         }
     });
     mask
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn noise_samples_have_unit_variance() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let n = 200_000;
+        let samples: Vec<f64> = (0..n).map(|_| gaussian(&mut rng)).collect();
+        let mean = samples.iter().sum::<f64>() / n as f64;
+        let var = samples.iter().map(|s| (s - mean).powi(2)).sum::<f64>() / n as f64;
+        assert!(mean.abs() < 0.01 && (var - 1.0).abs() < 0.01, "mean {mean} var {var}");
+        let beyond_2 = samples.iter().filter(|s| s.abs() > 2.0).count() as f64 / n as f64;
+        assert!((beyond_2 - 0.0455).abs() < 0.01, "{beyond_2} beyond 2 sigma");
+    }
 }

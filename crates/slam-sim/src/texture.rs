@@ -7,13 +7,15 @@
 
 use rand::Rng;
 
-use crate::noise::{fbm, hash3, octave_weight, unit, value_noise, value_noise3};
+use std::sync::Arc;
+
+use crate::noise::{Lattice, fbm, hash3, octave_weight, unit};
 
 /// An RGB colour, each channel in [0, 1].
 pub type Rgb = [f64; 3];
 
 /// A procedural surface texture.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct Material {
     /// Dominant colour.
     pub base: Rgb,
@@ -24,7 +26,17 @@ pub struct Material {
     /// Typical size of the large blotches, metres (spots are about a third of it).
     pub blotch_m: f64,
     /// Seed of this surface's noise.
-    pub seed: u64,
+    seed: u64,
+    /// The noise lattice drawn from `seed`.
+    lattice: Arc<Lattice>,
+}
+
+impl PartialEq for Material {
+    fn eq(&self, other: &Self) -> bool {
+        // The lattice is a function of the seed.
+        (self.base, self.secondary, self.accent, self.blotch_m, self.seed)
+            == (other.base, other.secondary, other.accent, other.blotch_m, other.seed)
+    }
 }
 
 const BRIGHTNESS_SPACING_M: f64 = 0.12;
@@ -47,7 +59,20 @@ impl Material {
         let base = pick(hue);
         let secondary = pick(hue2);
         let accent = pick(hue3);
-        Self { base, secondary, accent, blotch_m: rng.random_range(0.3..0.9), seed: rng.next_u64() }
+        let blotch_m = rng.random_range(0.3..0.9);
+        Self::new(base, secondary, accent, blotch_m, rng.next_u64())
+    }
+
+    /// A material of the given colours, blotch size (metres, clamped to at least 1 cm) and
+    /// noise seed.
+    pub fn new(base: Rgb, secondary: Rgb, accent: Rgb, blotch_m: f64, seed: u64) -> Self {
+        let blotch_m = if blotch_m.is_finite() { blotch_m.max(0.01) } else { 0.5 };
+        Self { base, secondary, accent, blotch_m, seed, lattice: Arc::new(Lattice::new(seed)) }
+    }
+
+    /// Seed of this surface's noise.
+    pub fn seed(&self) -> u64 {
+        self.seed
     }
 
     /// Colour of the surface point `p` (object frame, metres) seen with one pixel covering
@@ -55,7 +80,8 @@ impl Material {
     pub fn colour_at(&self, p: [f64; 3], footprint_m: f64) -> Rgb {
         let seed = self.seed;
         // Large blotches: base vs secondary, soft edges.
-        let b = fbm(p, self.blotch_m, 3, footprint_m, seed);
+        let lattice = &*self.lattice;
+        let b = fbm(lattice, p, self.blotch_m, 3, footprint_m, 0.0);
         let t = smoothstep(0.40, 0.60, b);
         let mut c = mix(self.base, self.secondary, t);
         // Spots: at most one sphere per lattice cell; a surface cuts it in a disc.
@@ -78,11 +104,11 @@ impl Material {
             }
         }
         // Multi-octave brightness pattern, the main texture for block matching.
-        let d = fbm(p, BRIGHTNESS_SPACING_M, BRIGHTNESS_OCTAVES, footprint_m, seed.wrapping_add(101));
+        let d = fbm(lattice, p, BRIGHTNESS_SPACING_M, BRIGHTNESS_OCTAVES, footprint_m, 311.7);
         let gain = (1.0 + 2.4 * (d - 0.5)).clamp(0.3, 1.7);
         // Slow hue drift per channel.
-        let drift =
-            value_noise3([p[0] / HUE_SPACING_M, p[1] / HUE_SPACING_M, p[2] / HUE_SPACING_M], seed.wrapping_add(200));
+        let h = 1.0 / HUE_SPACING_M;
+        let drift = lattice.value_noise3([p[0] * h + 577.3, p[1] * h - 401.1, p[2] * h + 233.9]);
         let mut out = [0.0; 3];
         for k in 0..3 {
             out[k] = c[k] * gain * (0.85 + 0.3 * drift[k]);
@@ -90,10 +116,8 @@ impl Material {
         // Fine grain, grey, faded out where unresolved.
         let w = octave_weight(GRAIN_SPACING_M, footprint_m);
         if w > 0.0 {
-            let g = value_noise(
-                [p[0] / GRAIN_SPACING_M, p[1] / GRAIN_SPACING_M, p[2] / GRAIN_SPACING_M],
-                seed.wrapping_add(300),
-            );
+            let g = 1.0 / GRAIN_SPACING_M;
+            let g = lattice.value_noise([p[0] * g - 719.3, p[1] * g + 853.1, p[2] * g - 131.7]);
             let grain = 0.14 * w * (g - 0.5);
             for o in &mut out {
                 *o += grain;

@@ -267,3 +267,24 @@ fn kitti_layout_round_trip() {
     assert_eq!(t.len(), 3);
     assert!((t[2] - 0.2).abs() < 1e-9);
 }
+
+#[test]
+fn image_noise_has_the_requested_sigma() {
+    let clean = Preset::Circle.sequence(&small(Some(2), 0.0)).unwrap().frame(1).unwrap();
+    let noisy = Preset::Circle.sequence(&small(Some(2), 4.0)).unwrap().frame(1).unwrap();
+    assert_eq!(clean.disparity_px.len(), noisy.disparity_px.len());
+    for (a, b) in [(&clean.left, &noisy.left), (&clean.right, &noisy.right)] {
+        let diffs: Vec<f64> = a
+            .as_raw()
+            .iter()
+            .zip(b.as_raw())
+            .filter(|(x, _)| (12..=243).contains(*x))
+            .map(|(x, y)| f64::from(*y) - f64::from(*x))
+            .collect();
+        let mean = diffs.iter().sum::<f64>() / diffs.len() as f64;
+        let sd = (diffs.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / diffs.len() as f64).sqrt();
+        // Rounding to 8 bits adds 1/12 grey level^2 of variance.
+        assert!(mean.abs() < 0.1 && (sd - (16.0f64 + 1.0 / 12.0).sqrt()).abs() < 0.1, "mean {mean} sd {sd}");
+    }
+    assert_ne!(noisy.left, noisy.right.clone(), "views get their own noise");
+}
