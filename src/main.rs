@@ -2,6 +2,7 @@
 
 mod commands;
 mod output;
+mod overview;
 
 use clap::{Parser, Subcommand};
 
@@ -15,8 +16,18 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run stereo SLAM on a dataset, bag or synthetic preset: trajectory, map and reports.
+    Run(commands::run::RunArgs),
+    /// Render a synthetic stereo sequence (KITTI layout with poses.txt and calib.txt).
+    Simulate(commands::simulate::SimulateArgs),
     /// Compare an estimated trajectory with ground truth: ATE, RPE, drift.
     Eval(commands::eval::EvalArgs),
+    /// Disparity of one rectified pair (false-colour PNG, optional PFM and metrics).
+    Disparity(commands::disparity::DisparityArgs),
+    /// Align one point cloud onto another (ICP, point-to-plane, GICP).
+    Register(commands::register::RegisterArgs),
+    /// Re-record any stereo source as a ROS 2 bag (MCAP) that Foxglove and ROS tools open.
+    Record(commands::record::RecordArgs),
     /// Describe a dataset folder, image pair, trajectory or cloud file.
     Info(commands::info::InfoArgs),
 }
@@ -24,8 +35,13 @@ enum Command {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Run(args) => commands::run::run(args),
+        Command::Simulate(args) => commands::simulate::run(args),
         Command::Eval(args) => commands::eval::run(args),
         Command::Info(args) => commands::info::run(args),
+        Command::Disparity(args) => commands::disparity::run(args),
+        Command::Register(args) => commands::register::run(args),
+        Command::Record(args) => commands::record::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -9,8 +9,8 @@ use slam_camera::{StereoSource, Trajectory};
 /// Arguments of `slam-rs info`.
 #[derive(Debug, clap::Args)]
 pub struct InfoArgs {
-    /// A KITTI sequence folder, a stereo folder (left/ right/), a Middlebury pair folder or a
-    /// trajectory file (TUM or KITTI).
+    /// A KITTI sequence folder, a stereo folder (left/ right/), a Middlebury pair folder, a ROS 2
+    /// bag (.mcap or a rosbag2 folder) or a trajectory file (TUM or KITTI).
     pub path: PathBuf,
     /// Print one JSON object instead of text.
     #[arg(long)]
@@ -23,7 +23,14 @@ pub fn run(args: InfoArgs) -> anyhow::Result<()> {
     if !path.exists() {
         bail!("{}: no such file or folder", path.display());
     }
-    let report = if path.is_file() {
+    let report = if super::input::is_bag(path) {
+        let info = slam_camera::bag::bag_info(path)?;
+        if !args.json {
+            print_bag(&info);
+            return Ok(());
+        }
+        serde_json::to_value(&info)?
+    } else if path.is_file() {
         let traj = Trajectory::read(path).with_context(|| format!("{} is not a trajectory file", path.display()))?;
         let length: f64 =
             traj.poses.windows(2).map(|w| (w[1].translation.vector - w[0].translation.vector).norm()).sum();
@@ -62,6 +69,23 @@ pub fn run(args: InfoArgs) -> anyhow::Result<()> {
     } else {
         print_human(&report);
         Ok(())
+    }
+}
+
+fn print_bag(info: &slam_camera::bag::BagInfo) {
+    println!("{}: {} messages in {} file(s)", info.path.display(), info.message_count, info.files.len());
+    println!("{:<40} {:<36} {:>8} {:>9}", "topic", "type", "count", "rate Hz");
+    for t in &info.topics {
+        let rate = t.rate_hz.map_or("-".to_string(), |r| format!("{r:.2}"));
+        println!("{:<40} {:<36} {:>8} {:>9}", t.name, t.message_type, t.message_count, rate);
+    }
+    match (&info.stereo_pair.topics, &info.stereo_pair.reason) {
+        (Some(topics), _) => println!("stereo pair: {}", serde_json::to_string(topics).unwrap_or_default()),
+        (None, Some(reason)) => println!("stereo pair: none ({reason})"),
+        (None, None) => println!("stereo pair: none"),
+    }
+    for w in &info.warnings {
+        println!("warning: {w}");
     }
 }
 

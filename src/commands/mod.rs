@@ -1,5 +1,10 @@
 //! One module per subcommand.
 
+pub mod disparity;
 pub mod eval;
 pub mod info;
-// pub mod simulate;
+pub mod input;
+pub mod record;
+pub mod register;
+pub mod run;
+pub mod simulate;

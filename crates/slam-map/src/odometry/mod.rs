@@ -1,0 +1,473 @@
+//! Stereo odometry: each [`StereoFrame`] goes through disparity -> cloud -> registration
+//! against a local map of recent keyframes -> pose, with a constant-velocity prediction,
+//! failure handling, keyframes, loop closure and a keyframe pose graph.
+//!
+//! The world frame is the first camera's frame. A frame whose registration fails (too few
+//! inliers, degenerate geometry, no convergence) keeps its predicted pose, is flagged in its
+//! [`FrameReport`] and never becomes a keyframe, so it cannot corrupt the map.
+
+mod keyframes;
+mod settings;
+
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Matrix6};
+use serde::Serialize;
+use slam_camera::{StereoFrame, StereoRig};
+use slam_cloud::{PointCloud, VoxelMode, voxel_downsample};
+use slam_disparity::{DisparityImage, Matcher};
+use slam_icp::{Method, PrepareSettings, PreparedCloud, Registration, RegistrationSettings, Workspace};
+
+pub use keyframes::Keyframe;
+pub use settings::OdometrySettings;
+
+use crate::error::{Error, Result};
+use crate::pose_graph::{PoseGraph, PoseGraphSettings};
+use crate::voxel_map::{ExportFilter, VoxelMap, VoxelMapSettings};
+
+/// Wall time of each stage for one frame, milliseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct StageTimings {
+    /// Block matching.
+    pub disparity_ms: f64,
+    /// Back-projection and downsampling.
+    pub cloud_ms: f64,
+    /// Preparing the frame cloud and registering it.
+    pub registration_ms: f64,
+    /// Keyframe insertion, local-map rebuild, loop closure.
+    pub map_ms: f64,
+    /// The whole frame.
+    pub total_ms: f64,
+}
+
+/// What happened to one frame.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct FrameFlags {
+    /// The registration was not trusted: the predicted pose was kept.
+    pub registration_failed: bool,
+    /// The geometry left some direction unconstrained (a wall, a corridor).
+    pub degenerate: bool,
+    /// Too few inliers.
+    pub low_fitness: bool,
+    /// The frame became a keyframe.
+    pub keyframe: bool,
+    /// A loop closure was accepted at this frame and the pose graph optimised.
+    pub loop_closure: bool,
+}
+
+/// The outcome of one frame.
+#[allow(non_snake_case)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FrameReport {
+    /// Index of the frame in its source.
+    pub index: usize,
+    /// Capture time, seconds.
+    pub timestamp_s: f64,
+    /// Estimated camera-to-world pose (before any later loop closure).
+    pub T_world_camera: Isometry3<f64>,
+    /// Points back-projected from the disparity.
+    pub points: usize,
+    /// Points registered after downsampling.
+    pub registration_points: usize,
+    /// Inlier ratio of the registration (1 for the first frame).
+    pub fitness: f64,
+    /// RMS inlier distance, metres.
+    pub rmse_m: f64,
+    /// Registration iterations.
+    pub iterations: usize,
+    /// Flags.
+    pub flags: FrameFlags,
+    /// Stage timings.
+    pub timings: StageTimings,
+}
+
+/// A loop closure that was accepted.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LoopClosure {
+    /// Keyframe index of the older keyframe.
+    pub from_keyframe: usize,
+    /// Keyframe index of the newer keyframe.
+    pub to_keyframe: usize,
+    /// Fitness of the verifying registration.
+    pub fitness: f64,
+    /// RMSE of the verifying registration, metres.
+    pub rmse_m: f64,
+    /// How far the newer keyframe moved when the graph was optimised, metres.
+    pub correction_m: f64,
+}
+
+/// The stereo odometry and mapping pipeline. Feed frames in order with [`StereoOdometry::process`].
+#[derive(Debug)]
+pub struct StereoOdometry {
+    rig: StereoRig,
+    settings: OdometrySettings,
+    matcher: Matcher,
+    disparity: DisparityImage,
+    workspace: Workspace,
+    voxel_m: Option<f32>,
+    keyframes: Vec<Keyframe>,
+    /// Local map in the world frame, prepared as a registration target.
+    target: Option<PreparedCloud>,
+    /// Per processed frame: its keyframe and `T_keyframe_frame`.
+    frames: Vec<(usize, Isometry3<f64>, f64)>,
+    last_pose: Isometry3<f64>,
+    velocity: Isometry3<f64>,
+    graph: PoseGraph,
+    loops: Vec<LoopClosure>,
+}
+
+/// Reorders a rotation-first 6x6 information into the pose graph's translation-first order.
+fn translation_first(info: &Matrix6<f64>) -> Matrix6<f64> {
+    let mut out = Matrix6::zeros();
+    for r in 0..6 {
+        for c in 0..6 {
+            out[((r + 3) % 6, (c + 3) % 6)] = info[(r, c)];
+        }
+    }
+    out
+}
+
+/// Information of a relative-pose measurement `T_target_source` from its registration:
+/// the registration's left-perturbation information (target frame, rotation first, unit
+/// weights) moved to the pose graph's right perturbation and scaled by the residual variance.
+fn edge_information(reg: &Registration, floor_m: f64) -> Matrix6<f64> {
+    let ad = crate::se3::adjoint(&reg.T_target_source);
+    let sigma2 = reg.rmse_m.max(floor_m).powi(2);
+    let info = ad.transpose() * translation_first(&reg.information) * ad / sigma2;
+    // Symmetrise against rounding; fall back to a weak isotropic prior when degenerate.
+    let info = (info + info.transpose()) * 0.5;
+    if info.iter().all(|v| v.is_finite()) { info } else { Matrix6::identity() }
+}
+
+impl StereoOdometry {
+    /// A pipeline for frames of `rig`.
+    pub fn new(rig: StereoRig, settings: OdometrySettings) -> Result<Self> {
+        rig.validate().map_err(|e| Error::InvalidSetting { name: "rig", message: e.to_string() })?;
+        let matcher = Matcher::new(settings.matcher)?;
+        let voxel_m = settings.voxel_m;
+        if let Some(v) = voxel_m
+            && !(v.is_finite() && v > 0.0)
+        {
+            return Err(Error::InvalidSetting {
+                name: "voxel_m",
+                message: format!("{v} must be a positive size in metres"),
+            });
+        }
+        Ok(Self {
+            rig,
+            settings,
+            matcher,
+            disparity: DisparityImage::new_invalid(0, 0),
+            workspace: Workspace::new(),
+            voxel_m,
+            keyframes: Vec::new(),
+            target: None,
+            frames: Vec::new(),
+            last_pose: Isometry3::identity(),
+            velocity: Isometry3::identity(),
+            graph: PoseGraph::new(),
+            loops: Vec::new(),
+        })
+    }
+
+    /// The rig frames are expected from.
+    pub fn rig(&self) -> &StereoRig {
+        &self.rig
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &OdometrySettings {
+        &self.settings
+    }
+
+    /// The registration voxel in use (known after the first frame), metres.
+    pub fn voxel_m(&self) -> Option<f32> {
+        self.voxel_m
+    }
+
+    /// Keyframes so far, with their current (optimised) poses.
+    pub fn keyframes(&self) -> &[Keyframe] {
+        &self.keyframes
+    }
+
+    /// Accepted loop closures.
+    pub fn loop_closures(&self) -> &[LoopClosure] {
+        &self.loops
+    }
+
+    /// The disparity of the last frame.
+    pub fn last_disparity(&self) -> &DisparityImage {
+        &self.disparity
+    }
+
+    /// Camera-to-world pose of every processed frame, with loop-closure corrections applied.
+    pub fn trajectory(&self) -> Vec<Isometry3<f64>> {
+        self.frames.iter().map(|(kf, t_kf_frame, _)| self.keyframes[*kf].T_world_keyframe * t_kf_frame).collect()
+    }
+
+    /// Capture times of every processed frame, seconds.
+    pub fn timestamps(&self) -> Vec<f64> {
+        self.frames.iter().map(|f| f.2).collect()
+    }
+
+    fn max_depth_m(&self) -> f32 {
+        self.settings.max_depth_m.unwrap_or((self.rig.focal_baseline() / 3.0) as f32)
+    }
+
+    /// Back-projects the current disparity into a coloured camera-frame cloud.
+    fn frame_cloud(&self, frame: &StereoFrame) -> Result<PointCloud> {
+        let (min_z, max_z) = (f64::from(self.settings.min_depth_m), f64::from(self.max_depth_m()));
+        let w = self.disparity.width;
+        let mut positions = Vec::with_capacity(self.disparity.data_px.len() / 2);
+        let mut colors = Vec::with_capacity(self.disparity.data_px.len() / 2);
+        for (i, &d) in self.disparity.data_px.iter().enumerate() {
+            let (u, v) = ((i as u32 % w), (i as u32 / w));
+            let Some(p) = self.rig.back_project(f64::from(u), f64::from(v), f64::from(d)) else { continue };
+            if p.z < min_z || p.z > max_z {
+                continue;
+            }
+            positions.push(nalgebra::Point3::new(p.x as f32, p.y as f32, p.z as f32));
+            colors.push(frame.left.rgb_at(u, v).unwrap_or([0, 0, 0]));
+        }
+        Ok(PointCloud { positions, colors: Some(colors), ..PointCloud::default() })
+    }
+
+    fn prepare_settings(&self, voxel_m: f32) -> PrepareSettings {
+        PrepareSettings {
+            voxel_m: Some(voxel_m),
+            neighbours_k: 10,
+            normals: matches!(self.settings.method, Method::PointToPlane),
+            covariances: matches!(self.settings.method, Method::Gicp),
+            colour: false,
+            pyramid_factors: Vec::new(),
+            morton_order: true,
+        }
+    }
+
+    fn registration_settings(&self, voxel_m: f32) -> RegistrationSettings {
+        RegistrationSettings {
+            method: self.settings.method,
+            max_correspondence_m: 3.0 * f64::from(voxel_m),
+            kernel: self.settings.kernel,
+            max_iterations: self.settings.max_iterations,
+            rotation_eps_rad: 1e-5,
+            translation_eps_m: 1e-4 * f64::from(voxel_m),
+            min_fitness: self.settings.min_fitness,
+            degenerate_ratio: self.settings.degenerate_ratio,
+            ..RegistrationSettings::default()
+        }
+    }
+
+    /// Processes the next frame of the sequence.
+    pub fn process(&mut self, frame: &StereoFrame) -> Result<FrameReport> {
+        let start = Instant::now();
+        if (frame.width(), frame.height()) != (self.rig.width, self.rig.height) {
+            return Err(Error::InvalidSetting {
+                name: "frame",
+                message: format!(
+                    "frame {} is {}x{} but the rig is {}x{}",
+                    frame.index,
+                    frame.width(),
+                    frame.height(),
+                    self.rig.width,
+                    self.rig.height
+                ),
+            });
+        }
+        self.matcher.compute_into(&frame.left, &frame.right, &mut self.disparity)?;
+        let t_disparity = start.elapsed();
+        let cloud = self.frame_cloud(frame)?;
+        let voxel_m = match self.voxel_m {
+            Some(v) => v,
+            None => {
+                let v = keyframes::voxel_from_depth(&cloud);
+                self.voxel_m = Some(v);
+                v
+            }
+        };
+        let down = voxel_downsample(&cloud, voxel_m, VoxelMode::Centroid)?;
+        let t_cloud = start.elapsed();
+        if down.len() < 10 {
+            return Err(Error::Degenerate {
+                what: "stereo odometry",
+                message: format!("frame {} gave only {} points: no texture or no overlap?", frame.index, down.len()),
+            });
+        }
+        let registration_points = down.len();
+        let source = PreparedCloud::new(&down, &self.prepare_settings(voxel_m))?;
+        let prediction = self.last_pose * self.velocity;
+        let mut flags = FrameFlags::default();
+        let (pose, fitness, rmse_m, iterations, registration) = match &self.target {
+            None => (Isometry3::identity(), 1.0, 0.0, 0, None),
+            Some(target) => {
+                let settings = self.registration_settings(voxel_m);
+                let reg =
+                    slam_icp::register_with_workspace(&source, target, &prediction, &settings, &mut self.workspace)?;
+                flags.degenerate = reg.degenerate;
+                flags.low_fitness = reg.low_fitness;
+                let plausible = (prediction.inverse() * reg.T_target_source).translation.vector.norm()
+                    < 10.0 * f64::from(voxel_m) + 2.0 * self.velocity.translation.vector.norm();
+                if reg.degenerate || reg.low_fitness || !plausible {
+                    flags.registration_failed = true;
+                    (prediction, reg.fitness, reg.rmse_m, reg.iterations, None)
+                } else {
+                    (reg.T_target_source, reg.fitness, reg.rmse_m, reg.iterations, Some(reg))
+                }
+            }
+        };
+        let t_registration = start.elapsed();
+        self.velocity = if self.frames.is_empty() { Isometry3::identity() } else { self.last_pose.inverse() * pose };
+        self.last_pose = pose;
+
+        let make_keyframe = match self.keyframes.last() {
+            None => true,
+            Some(kf) => {
+                let delta = kf.T_world_keyframe.inverse() * pose;
+                let move_m = self.settings.keyframe_translation_m.unwrap_or(8.0 * f64::from(voxel_m));
+                !flags.registration_failed
+                    && (delta.translation.vector.norm() > move_m
+                        || delta.rotation.angle().to_degrees() > self.settings.keyframe_rotation_deg)
+            }
+        };
+        if make_keyframe {
+            flags.keyframe = true;
+            flags.loop_closure = self.add_keyframe(frame.index, pose, down, source, registration.as_ref(), voxel_m)?;
+            if flags.loop_closure {
+                // The graph moved the newest keyframe: carry the current pose along.
+                if let Some(kf) = self.keyframes.last() {
+                    self.last_pose = kf.T_world_keyframe;
+                }
+            }
+        }
+        let kf_index = self.keyframes.len().saturating_sub(1);
+        let t_kf_frame = self.keyframes[kf_index].T_world_keyframe.inverse() * self.last_pose;
+        self.frames.push((kf_index, t_kf_frame, frame.timestamp_s));
+        let total = start.elapsed();
+        let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3;
+        Ok(FrameReport {
+            index: frame.index,
+            timestamp_s: frame.timestamp_s,
+            T_world_camera: self.last_pose,
+            points: cloud.len(),
+            registration_points,
+            fitness,
+            rmse_m,
+            iterations,
+            flags,
+            timings: StageTimings {
+                disparity_ms: ms(t_disparity),
+                cloud_ms: ms(t_cloud - t_disparity),
+                registration_ms: ms(t_registration - t_cloud),
+                map_ms: ms(total - t_registration),
+                total_ms: ms(total),
+            },
+        })
+    }
+
+    /// Adds a keyframe, rebuilds the local map and looks for a loop closure (returned: whether
+    /// one was accepted).
+    fn add_keyframe(
+        &mut self,
+        frame_index: usize,
+        pose: Isometry3<f64>,
+        cloud: PointCloud,
+        prepared: PreparedCloud,
+        registration: Option<&Registration>,
+        voxel_m: f32,
+    ) -> Result<bool> {
+        let node = self.graph.add_node(pose);
+        if let (Some(reg), Some(prev)) = (registration, self.keyframes.last()) {
+            let t_prev_cur = prev.T_world_keyframe.inverse() * pose;
+            // The registration constrained T_world_cur; express it on the relative pose.
+            let info = edge_information(reg, f64::from(voxel_m) * 0.05);
+            let prev_node = self.keyframes.len() - 1;
+            self.graph.add_edge(prev_node, node, t_prev_cur, info)?;
+        } else if let Some(prev) = self.keyframes.last() {
+            let t_prev_cur = prev.T_world_keyframe.inverse() * pose;
+            self.graph.add_edge(self.keyframes.len() - 1, node, t_prev_cur, Matrix6::identity())?;
+        }
+        self.keyframes.push(Keyframe { frame_index, T_world_keyframe: pose, cloud, prepared });
+        let closed = if self.settings.loop_closure { self.try_loop_closure(voxel_m)? } else { false };
+        self.rebuild_local_map(voxel_m)?;
+        Ok(closed)
+    }
+
+    fn rebuild_local_map(&mut self, voxel_m: f32) -> Result<()> {
+        let first = self.keyframes.len().saturating_sub(self.settings.local_map_keyframes.max(1));
+        let mut merged = PointCloud::default();
+        for kf in &self.keyframes[first..] {
+            let mut c = kf.cloud.clone();
+            c.colors = None;
+            c.normals = None;
+            c.covariances = None;
+            c.transform(&kf.T_world_keyframe);
+            merged.positions.extend_from_slice(&c.positions);
+        }
+        self.target = Some(PreparedCloud::named(&merged, &self.prepare_settings(voxel_m), "local map")?);
+        Ok(())
+    }
+
+    /// Verifies the nearest old keyframe as a loop candidate and, when accepted, adds the edge
+    /// and optimises the graph.
+    fn try_loop_closure(&mut self, voxel_m: f32) -> Result<bool> {
+        let current = self.keyframes.len() - 1;
+        let radius = self.settings.loop_radius_m.unwrap_or(25.0 * f64::from(voxel_m));
+        let Some(candidate) =
+            keyframes::nearest_candidate(&self.keyframes, current, self.settings.loop_min_keyframe_gap, radius)
+        else {
+            return Ok(false);
+        };
+        let (old, cur) = (&self.keyframes[candidate], &self.keyframes[current]);
+        let guess = old.T_world_keyframe.inverse() * cur.T_world_keyframe;
+        let mut settings = self.registration_settings(voxel_m);
+        settings.max_correspondence_m = (radius * 0.5).max(3.0 * f64::from(voxel_m));
+        settings.max_iterations = 50;
+        // Coarse pass with a wide gate, then a tight one to measure the fit.
+        let coarse =
+            slam_icp::register_with_workspace(&cur.prepared, &old.prepared, &guess, &settings, &mut self.workspace)?;
+        settings.max_correspondence_m = 2.0 * f64::from(voxel_m);
+        let reg = slam_icp::register_with_workspace(
+            &cur.prepared,
+            &old.prepared,
+            &coarse.T_target_source,
+            &settings,
+            &mut self.workspace,
+        )?;
+        let accepted = reg.converged
+            && !reg.degenerate
+            && reg.fitness >= self.settings.loop_min_fitness
+            && reg.rmse_m <= self.settings.loop_max_rmse_voxels * f64::from(voxel_m);
+        if !accepted {
+            return Ok(false);
+        }
+        let before = cur.T_world_keyframe;
+        let info = edge_information(&reg, f64::from(voxel_m) * 0.05);
+        self.graph.add_edge(candidate, current, reg.T_target_source, info)?;
+        self.graph.optimize(&PoseGraphSettings { huber_delta: Some(3.0), ..PoseGraphSettings::default() })?;
+        for (kf, node) in self.keyframes.iter_mut().zip(self.graph.nodes()) {
+            kf.T_world_keyframe = *node;
+        }
+        let correction_m = (before.inverse() * self.keyframes[current].T_world_keyframe).translation.vector.norm();
+        self.loops.push(LoopClosure {
+            from_keyframe: candidate,
+            to_keyframe: current,
+            fitness: reg.fitness,
+            rmse_m: reg.rmse_m,
+            correction_m,
+        });
+        Ok(true)
+    }
+
+    /// The global map: every keyframe cloud at its optimised pose, merged in a voxel map;
+    /// voxels seen by a single keyframe survive only with enough occupied neighbours.
+    pub fn build_map(&self, filter: &ExportFilter) -> Result<(VoxelMap, PointCloud)> {
+        let voxel = self.settings.map_voxel_m.or(self.voxel_m).unwrap_or(0.1);
+        let mut map =
+            VoxelMap::new(VoxelMapSettings { voxel_m: voxel, max_points_per_voxel: 1, merge_distance_m: voxel })?;
+        for kf in &self.keyframes {
+            map.insert(&kf.cloud, &kf.T_world_keyframe);
+        }
+        let cloud = map.to_point_cloud(filter);
+        Ok((map, cloud))
+    }
+}

@@ -1,0 +1,73 @@
+//! Settings of the stereo odometry pipeline.
+
+use slam_disparity::MatcherParams;
+use slam_icp::{Method, RobustKernel};
+
+/// Everything [`super::StereoOdometry`] can be tuned by. `Default` suits both indoor scenes
+/// (1-8 m) and driving (KITTI): sizes in metres that depend on the scene are derived from the
+/// median depth of the first frame unless set explicitly.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OdometrySettings {
+    /// Block matching of each pair.
+    pub matcher: MatcherParams,
+    /// Nearest depth turned into points, metres.
+    pub min_depth_m: f32,
+    /// Farthest depth turned into points, metres (stereo depth error grows with depth squared);
+    /// `None`: 60 disparity-pixel-equivalents of the rig, i.e. `fx * baseline / 3`.
+    pub max_depth_m: Option<f32>,
+    /// Voxel of the registration clouds, metres; `None`: median depth / 60 of the first frame.
+    pub voxel_m: Option<f32>,
+    /// Error metric of the frame-to-map registration.
+    pub method: Method,
+    /// Robust kernel of the frame-to-map registration (scale in metres).
+    pub kernel: RobustKernel,
+    /// Maximum Gauss-Newton/SVD iterations per registration.
+    pub max_iterations: usize,
+    /// Keyframes whose clouds form the local map the frames register against.
+    pub local_map_keyframes: usize,
+    /// A new keyframe after this much translation since the last one, metres; `None`: 8 voxels.
+    pub keyframe_translation_m: Option<f64>,
+    /// ... or this much rotation, degrees.
+    pub keyframe_rotation_deg: f64,
+    /// Registrations with a lower inlier ratio are failures (the prediction is kept).
+    pub min_fitness: f64,
+    /// Registrations whose information is this ill-conditioned are degenerate.
+    pub degenerate_ratio: f64,
+    /// Look for loop closures between keyframes and optimise the pose graph.
+    pub loop_closure: bool,
+    /// Keyframes closer than this are loop candidates, metres; `None`: 25 voxels.
+    pub loop_radius_m: Option<f64>,
+    /// Candidates must be at least this many keyframes older than the current one.
+    pub loop_min_keyframe_gap: usize,
+    /// Loop candidates need a fitness at least this high to be accepted.
+    pub loop_min_fitness: f64,
+    /// Loop candidates need an RMSE at most this many voxels.
+    pub loop_max_rmse_voxels: f64,
+    /// Voxel of the global map, metres; `None`: the registration voxel.
+    pub map_voxel_m: Option<f32>,
+}
+
+impl Default for OdometrySettings {
+    fn default() -> Self {
+        Self {
+            matcher: MatcherParams::default(),
+            min_depth_m: 0.3,
+            max_depth_m: None,
+            voxel_m: None,
+            method: Method::Gicp,
+            kernel: RobustKernel::None,
+            max_iterations: 30,
+            local_map_keyframes: 5,
+            keyframe_translation_m: None,
+            keyframe_rotation_deg: 10.0,
+            min_fitness: 0.3,
+            degenerate_ratio: 1e-3,
+            loop_closure: true,
+            loop_radius_m: None,
+            loop_min_keyframe_gap: 8,
+            loop_min_fitness: 0.6,
+            loop_max_rmse_voxels: 0.6,
+            map_voxel_m: None,
+        }
+    }
+}

@@ -1,0 +1,260 @@
+//! `slam-rs run`: the whole system — stereo frames in, trajectory, map and reports out.
+
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
+use serde_json::json;
+use slam_camera::{Pose, Trajectory};
+use slam_icp::Method;
+use slam_map::metrics::{EvalSettings, evaluate};
+use slam_map::occupancy::{CellState, OccupancyGrid, OccupancySettings};
+use slam_map::odometry::{FrameReport, OdometrySettings, StereoOdometry};
+use slam_map::voxel_map::ExportFilter;
+
+use super::input::{InputArgs, open_source};
+
+/// Arguments of `slam-rs run`.
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    /// A KITTI folder, a stereo folder (left/ right/ + rig), a ROS 2 bag (.mcap or rosbag2
+    /// folder) or a synthetic preset `sim:lateral|frontal|circle|corridor`.
+    pub input: String,
+    /// Output folder: trajectory.txt (TUM), trajectory_kitti.txt, map.ply, occupancy.png/.yaml,
+    /// report.json, overview.png.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Registration metric: gicp, plane, point (Gauss-Newton) or svd (the original method).
+    #[arg(long, value_enum, default_value = "gicp")]
+    pub method: super::register::MethodArg,
+    /// Registration voxel, metres (default: median depth of the first frame / 60).
+    #[arg(long)]
+    pub voxel: Option<f32>,
+    /// Farthest depth used, metres (default: fx * baseline / 3, i.e. disparity >= 3 px).
+    #[arg(long)]
+    pub max_depth: Option<f32>,
+    /// Disparities searched (default: fx * baseline / 3 m rounded up to 16, 64..=128).
+    #[arg(long)]
+    pub num_disparities: Option<u32>,
+    /// Disable loop closure and pose-graph optimisation (pure odometry).
+    #[arg(long)]
+    pub no_loop_closure: bool,
+    /// Ground-truth trajectory (TUM or KITTI) to evaluate against; default: the input's own.
+    #[arg(long)]
+    pub gt: Option<PathBuf>,
+    /// Also write the run as a ROS 2 bag (TF, poses, path, map cloud, occupancy grid, images).
+    #[arg(long)]
+    pub mcap: Option<PathBuf>,
+    #[command(flatten)]
+    pub input_args: InputArgs,
+    /// Print one JSON object (the report summary) instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Files written every this many frames, so an interrupted run leaves valid outputs.
+const CHECKPOINT_FRAMES: usize = 10;
+
+/// Writes `text` to `path` atomically (temporary file + rename).
+fn write_atomic(path: &Path, text: &str) -> anyhow::Result<()> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
+}
+
+fn write_trajectories(dir: &Path, traj: &Trajectory) -> anyhow::Result<()> {
+    write_atomic(&dir.join("trajectory.txt"), &traj.to_tum_string())?;
+    write_atomic(&dir.join("trajectory_kitti.txt"), &traj.to_kitti_string())
+}
+
+/// Runs `slam-rs run`.
+pub fn run(args: RunArgs) -> anyhow::Result<()> {
+    let mut source = open_source(&args.input, &args.input_args)?;
+    let rig = *source.rig();
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let ground_truth: Option<Vec<Pose>> = match &args.gt {
+        Some(p) => Some(Trajectory::read(p)?.poses),
+        None => source.ground_truth().map(<[Pose]>::to_vec),
+    };
+    let auto_disp = ((rig.focal_baseline() / 3.0 / 16.0).ceil() * 16.0).clamp(64.0, 128.0) as u32;
+    let mut settings = OdometrySettings {
+        method: args.method.into(),
+        voxel_m: args.voxel,
+        max_depth_m: args.max_depth,
+        loop_closure: !args.no_loop_closure,
+        ..OdometrySettings::default()
+    };
+    settings.matcher.num_disparities = args.num_disparities.unwrap_or(auto_disp);
+    let mut odometry = StereoOdometry::new(rig, settings.clone())?;
+    let total = source.frame_count();
+    let bar = crate::output::progress(total.unwrap_or(0) as u64, "frames", args.json);
+    let mut reports: Vec<FrameReport> = Vec::new();
+    let mut skipped: Vec<String> = Vec::new();
+    let mut bag = match &args.mcap {
+        Some(path) => Some(slam_camera::bag::BagWriter::create(path)?),
+        None => None,
+    };
+    let start = Instant::now();
+    for item in source.by_ref() {
+        let frame = match item {
+            Ok(f) => f,
+            Err(e) => {
+                bar.suspend(|| eprintln!("warning: skipping a frame: {e}"));
+                skipped.push(e.to_string());
+                continue;
+            }
+        };
+        let report = odometry.process(&frame).with_context(|| format!("frame {}", frame.index))?;
+        if let Some(bag) = bag.as_mut() {
+            let (t, pose) = (frame.timestamp_s, &report.T_world_camera);
+            bag.write_tf("/tf", t, "world", "camera", pose)?;
+            bag.write_pose("/slam/pose", t, "world", pose)?;
+            bag.write_image("/camera/left/image_rect", t, "camera", &frame.left)?;
+            bag.write_camera_info("/camera/left/camera_info", t, "camera", &rig, false)?;
+        }
+        reports.push(report);
+        bar.inc(1);
+        if reports.len() % CHECKPOINT_FRAMES == 0 {
+            let traj = Trajectory { timestamps_s: odometry.timestamps(), poses: odometry.trajectory() };
+            write_trajectories(&args.out, &traj)?;
+        }
+    }
+    bar.finish_and_clear();
+    let wall_s = start.elapsed().as_secs_f64();
+    if reports.is_empty() {
+        anyhow::bail!("{}: no frame could be processed ({} skipped)", args.input, skipped.len());
+    }
+    let traj = Trajectory { timestamps_s: odometry.timestamps(), poses: odometry.trajectory() };
+    write_trajectories(&args.out, &traj)?;
+
+    // Map, occupancy grid, overview.
+    let map_start = Instant::now();
+    let (voxel_map, map_cloud) = odometry.build_map(&ExportFilter::default())?;
+    let map_path = args.out.join("map.ply");
+    slam_cloud::io::write_cloud(&map_path, &map_cloud)?;
+    let occupancy = OccupancyGrid::build(&map_cloud.positions, &traj.poses, &occupancy_settings(odometry.voxel_m()))?;
+    occupancy.write_ros_map(&args.out, "occupancy")?;
+    let gt_rel: Option<Vec<Pose>> = ground_truth.as_ref().map(|gt| {
+        let idx: Vec<usize> = reports.iter().map(|r| r.index).collect();
+        let first = idx.first().and_then(|&i| gt.get(i)).map(|p| p.inverse()).unwrap_or_else(Pose::identity);
+        idx.iter().filter_map(|&i| gt.get(i)).map(|p| first * p).collect()
+    });
+    crate::overview::write_overview(&args.out.join("overview.png"), &map_cloud, &traj.poses, gt_rel.as_deref())?;
+    let map_ms = map_start.elapsed().as_secs_f64() * 1e3;
+
+    let metrics = match &gt_rel {
+        Some(gt) if gt.len() == traj.poses.len() && gt.len() >= 2 => {
+            Some(evaluate(&traj.poses, gt, &EvalSettings::default())?)
+        }
+        Some(gt) => {
+            eprintln!("warning: ground truth has {} poses for {} frames: not evaluated", gt.len(), traj.poses.len());
+            None
+        }
+        None => None,
+    };
+    if let Some(bag) = bag {
+        finish_bag(bag, &traj, &map_cloud, &occupancy)?;
+    }
+
+    let n = reports.len() as f64;
+    let mean = |f: fn(&FrameReport) -> f64| reports.iter().map(f).sum::<f64>() / n;
+    let summary = json!({
+        "input": args.input, "out": args.out, "frames": reports.len(), "skipped_frames": skipped,
+        "method": Method::from(args.method).name(), "voxel_m": odometry.voxel_m(),
+        "num_disparities": settings.matcher.num_disparities,
+        "wall_s": wall_s, "frames_per_s": n / wall_s,
+        "mean_ms": {
+            "disparity": mean(|r| r.timings.disparity_ms), "cloud": mean(|r| r.timings.cloud_ms),
+            "registration": mean(|r| r.timings.registration_ms), "map": mean(|r| r.timings.map_ms),
+            "total": mean(|r| r.timings.total_ms),
+        },
+        "final_map_ms": map_ms,
+        "keyframes": odometry.keyframes().len(), "loop_closures": odometry.loop_closures(),
+        "failed_registrations": reports.iter().filter(|r| r.flags.registration_failed).count(),
+        "map_points": map_cloud.len(), "map_voxels": voxel_map.voxel_count(), "map_memory_bytes": voxel_map.memory_bytes(),
+        "metrics": metrics,
+    });
+    let mut full = summary.clone();
+    full["rig"] = json!(rig);
+    full["per_frame"] = json!(reports);
+    let report_path = args.out.join("report.json");
+    let mut f = std::fs::File::create(&report_path).with_context(|| format!("writing {}", report_path.display()))?;
+    f.write_all(serde_json::to_string_pretty(&full)?.as_bytes())?;
+    if args.json {
+        return crate::output::print_json(&summary);
+    }
+    println!(
+        "{} frames in {:.1} s ({:.1} frames/s): disparity {:.1} ms, cloud {:.1} ms, registration {:.1} ms, map {:.1} ms per frame",
+        reports.len(),
+        wall_s,
+        n / wall_s,
+        mean(|r| r.timings.disparity_ms),
+        mean(|r| r.timings.cloud_ms),
+        mean(|r| r.timings.registration_ms),
+        mean(|r| r.timings.map_ms)
+    );
+    println!(
+        "{} keyframes, {} loop closures, {} failed registrations; map {} points ({:.1} MiB)",
+        odometry.keyframes().len(),
+        odometry.loop_closures().len(),
+        summary["failed_registrations"],
+        map_cloud.len(),
+        voxel_map.memory_bytes() as f64 / (1024.0 * 1024.0)
+    );
+    if let Some(m) = &metrics {
+        super::eval::print_metrics(m);
+    }
+    println!("outputs in {}", args.out.display());
+    Ok(())
+}
+
+/// An occupancy grid at about 2.5 voxels per cell in the band from 1.5 m above to 0.3 m below
+/// the camera (y is down).
+fn occupancy_settings(voxel_m: Option<f32>) -> OccupancySettings {
+    let v = f64::from(voxel_m.unwrap_or(0.1));
+    OccupancySettings { resolution_m: (2.5 * v).max(0.05), min_y_m: -1.5, max_y_m: 0.3, ..OccupancySettings::default() }
+}
+
+/// The rotation taking the grid's x-y plane onto the world's x-z plane (grid z up = world -y).
+fn grid_to_world() -> UnitQuaternion<f64> {
+    let m = Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0);
+    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m))
+}
+
+/// Writes the optimised path, the map and the occupancy grid, and closes the bag.
+fn finish_bag(
+    mut bag: slam_camera::bag::BagWriter,
+    traj: &Trajectory,
+    map: &slam_cloud::PointCloud,
+    grid: &OccupancyGrid,
+) -> anyhow::Result<()> {
+    use slam_camera::bag::OccupancyGridData;
+    let stamped: Vec<(f64, Isometry3<f64>)> =
+        traj.timestamps_s.iter().copied().zip(traj.poses.iter().copied()).collect();
+    let end = traj.timestamps_s.last().copied().unwrap_or(0.0);
+    bag.write_path("/slam/path", end, "world", &stamped)?;
+    let points: Vec<[f32; 3]> = map.positions.iter().map(|p| [p.x, p.y, p.z]).collect();
+    bag.write_point_cloud("/slam/map", end, "world", &points, map.colors.as_deref())?;
+    let cells: Vec<i8> = grid
+        .cells
+        .iter()
+        .map(|c| match c {
+            CellState::Unknown => -1,
+            CellState::Free => 0,
+            CellState::Occupied => 100,
+        })
+        .collect();
+    let origin = Isometry3::from_parts(Translation3::new(grid.origin_x_m, 0.0, grid.origin_z_m), grid_to_world());
+    let data = OccupancyGridData {
+        width: grid.width,
+        height: grid.height,
+        resolution_m: grid.resolution_m as f32,
+        origin,
+        cells: &cells,
+    };
+    bag.write_occupancy_grid("/slam/occupancy", end, "world", &data)?;
+    bag.finish()?;
+    Ok(())
+}

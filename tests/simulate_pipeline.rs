@@ -1,0 +1,68 @@
+//! End to end through the CLI: render a synthetic sequence, read it back as a KITTI dataset,
+//! and match its first pair against the renderer's exact disparity.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::process::Command;
+
+use slam_camera::{StereoSource, Trajectory};
+
+fn slam_rs(args: &[&str]) -> serde_json::Value {
+    let out = Command::new(env!("CARGO_BIN_EXE_slam-rs")).args(args).output().expect("run slam-rs");
+    assert!(out.status.success(), "slam-rs {args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("one JSON object on stdout")
+}
+
+#[test]
+fn simulated_sequence_reads_back_and_matches_its_ground_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq_dir = dir.path().join("lateral");
+    let seq = seq_dir.to_str().unwrap();
+    let sim =
+        slam_rs(&["simulate", "lateral", "--out", seq, "--frames", "4", "--width", "320", "--height", "240", "--json"]);
+    assert_eq!(sim["frames"], 4);
+
+    // The folder is a KITTI-layout dataset with the renderer's own poses.
+    let mut source = slam_camera::open_kitti(&seq_dir).unwrap();
+    assert_eq!(source.frame_count(), Some(4));
+    let expected = slam_sim::Preset::Lateral
+        .sequence(&slam_sim::SimConfig { width: 320, height: 240, frames: Some(4), ..Default::default() })
+        .unwrap();
+    let gt = source.ground_truth().unwrap().to_vec();
+    for (a, b) in gt.iter().zip(expected.poses()) {
+        assert!((a.inverse() * b).translation.vector.norm() < 1e-6);
+    }
+    assert!((source.rig().baseline_m - expected.rig().baseline_m).abs() < 1e-9);
+    let frame = source.next().unwrap().unwrap();
+    assert!(frame.left.is_colour());
+    let info = slam_rs(&["info", seq, "--json"]);
+    assert_eq!(info["frames"], 4);
+
+    // The whole path reads as a trajectory file, and evaluating it against itself is exact.
+    let poses = seq_dir.join("poses.txt");
+    assert_eq!(Trajectory::read(&poses).unwrap().len(), 4);
+    let eval = slam_rs(&["eval", "--gt", poses.to_str().unwrap(), "--est", poses.to_str().unwrap(), "--json"]);
+    assert!(eval["metrics"]["ate"]["translation_m"]["rmse"].as_f64().unwrap() < 1e-9);
+
+    // Stereo matching of the rendered pair against the exact disparity the renderer wrote.
+    let left = seq_dir.join("image_l/000000.png");
+    let right = seq_dir.join("image_r/000000.png");
+    let gt_disp = seq_dir.join("disp_l/000000.pfm");
+    let png = dir.path().join("disp.png");
+    let d = slam_rs(&[
+        "disparity",
+        left.to_str().unwrap(),
+        right.to_str().unwrap(),
+        "--out",
+        png.to_str().unwrap(),
+        "--num-disparities",
+        "48",
+        "--eval",
+        gt_disp.to_str().unwrap(),
+        "--json",
+    ]);
+    let bad2 = d["metrics"]["bad_2_pct"].as_f64().unwrap();
+    let density = d["metrics"]["density_pct"].as_f64().unwrap();
+    assert!(bad2 < 5.0 && density > 60.0, "bad-2 {bad2}% density {density}%");
+    assert!(png.is_file());
+}
