@@ -44,6 +44,42 @@ pub struct ChannelInfo {
     pub schema_encoding: String,
 }
 
+/// Where a message's bytes live: in the memory map (uncompressed chunks, no copy) or in a
+/// decompressed buffer. Dereferences to the serialised message.
+#[derive(Clone, Default)]
+pub struct MessageBytes {
+    storage: Storage,
+    start: usize,
+    end: usize,
+}
+
+#[derive(Clone, Default)]
+enum Storage {
+    #[default]
+    Empty,
+    Mapped(Arc<Mmap>),
+    Owned(Vec<u8>),
+}
+
+impl std::ops::Deref for MessageBytes {
+    type Target = [u8];
+
+    fn deref(&self) -> &[u8] {
+        let all: &[u8] = match &self.storage {
+            Storage::Empty => &[],
+            Storage::Mapped(map) => map,
+            Storage::Owned(buf) => buf,
+        };
+        all.get(self.start..self.end).unwrap_or_default()
+    }
+}
+
+impl std::fmt::Debug for MessageBytes {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "MessageBytes({} bytes)", self.end.saturating_sub(self.start))
+    }
+}
+
 /// One message read from the file.
 #[derive(Debug, Clone)]
 pub struct ScannedMessage {
@@ -52,8 +88,26 @@ pub struct ScannedMessage {
     /// Log time, nanoseconds.
     pub log_time_ns: u64,
     /// The serialised message (empty when the scanner was told not to keep this topic's data).
-    pub data: Vec<u8>,
+    pub data: MessageBytes,
 }
+
+/// A record body: borrowed from the map at a byte offset, or decompressed.
+enum Body<'a> {
+    Mapped(&'a [u8], usize),
+    Owned(Vec<u8>),
+}
+
+impl Body<'_> {
+    fn bytes(&self) -> &[u8] {
+        match self {
+            Self::Mapped(b, _) => b,
+            Self::Owned(v) => v,
+        }
+    }
+}
+
+/// Bytes of a message record before its data: channel id, sequence, log and publish times.
+const MESSAGE_HEADER_LEN: usize = 2 + 4 + 8 + 8;
 
 /// Which messages a scan yields and whose bytes it copies.
 #[derive(Debug, Clone, Default)]
@@ -237,7 +291,8 @@ impl McapScanner {
         Error::Bag { path: self.path.clone(), topic: String::new(), index: self.messages_read, message }
     }
 
-    fn handle_record(&mut self, op: u8, body: &[u8], offset: usize) -> Result<()> {
+    fn handle_record(&mut self, op: u8, record: Body<'_>, offset: usize) -> Result<()> {
+        let body = record.bytes();
         match op {
             OP_SCHEMA => {
                 let mut f = Fields::new(body);
@@ -266,7 +321,18 @@ impl McapScanner {
                 self.messages_read += 1;
                 let (yield_it, keep_data) = self.filter.wants(&channel.topic);
                 if yield_it {
-                    let data = if keep_data { f.rest().to_vec() } else { Vec::new() };
+                    let len = body.len();
+                    let data = match record {
+                        _ if !keep_data => MessageBytes::default(),
+                        Body::Mapped(_, start) => MessageBytes {
+                            storage: Storage::Mapped(Arc::clone(&self.map)),
+                            start: start + MESSAGE_HEADER_LEN,
+                            end: start + len,
+                        },
+                        Body::Owned(buf) => {
+                            MessageBytes { storage: Storage::Owned(buf), start: MESSAGE_HEADER_LEN, end: len }
+                        }
+                    };
                     self.pending.push_back(ScannedMessage { channel, log_time_ns, data });
                 }
             }
@@ -321,7 +387,7 @@ impl McapScanner {
             }
         }
         for (op, body) in records {
-            self.handle_record(op, &body, offset)?;
+            self.handle_record(op, Body::Owned(body), offset)?;
         }
         Ok(())
     }
@@ -336,7 +402,7 @@ impl McapScanner {
                 let result = match outcome {
                     Ok((op, body, next)) => {
                         self.position = Position::InChunk { at: next, end, truncated };
-                        self.handle_record(op, body, at)
+                        self.handle_record(op, Body::Mapped(body, at + 9), at)
                     }
                     Err(cut) => {
                         if truncated || cut {
@@ -423,7 +489,7 @@ impl McapScanner {
                             ));
                         }
                     }
-                    _ => self.handle_record(op, body, at)?,
+                    _ => self.handle_record(op, Body::Mapped(body, at + 9), at)?,
                 }
             }
         }

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use super::files::bag_files;
 use super::image_msg::{decode_image_message, image_stamp};
 use super::messages::{CAMERA_INFO_TYPE, RosCameraInfo};
-use super::scan::{McapScanner, ScanFilter, ScannedMessage};
+use super::scan::{McapScanner, MessageBytes, ScanFilter, ScannedMessage};
 use super::topics::{StereoTopics, TopicType, choose_stereo_topics};
 use crate::error::{Error, Result};
 use crate::frame::StereoFrame;
@@ -57,7 +57,7 @@ const FALLBACK_TOLERANCE_S: f64 = 0.005;
 struct PendingImage {
     stamp_s: f64,
     topic_index: usize,
-    data: Vec<u8>,
+    data: MessageBytes,
 }
 
 /// The channels of a bag: topic -> schema name, plus message counts when every file has a summary.
