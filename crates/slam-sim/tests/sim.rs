@@ -173,17 +173,17 @@ fn preset_paths_have_the_stated_lengths() {
 }
 
 #[test]
-fn first_frames_are_textured_at_working_depths() {
-    for preset in Preset::ALL {
-        let seq = preset.sequence(&small(Some(1), 0.0)).unwrap();
-        let f = seq.frame(0).unwrap();
-        assert!(f.textured_fraction() > 0.9, "{preset}: textured fraction {}", f.textured_fraction());
+fn first_and_last_frames_are_textured_at_working_depths() {
+    for (preset, index) in Preset::ALL.into_iter().flat_map(|p| [(p, 0), (p, 2)]) {
+        let seq = preset.sequence(&small(Some(3), 0.0)).unwrap();
+        let f = seq.frame(index).unwrap();
+        assert!(f.textured_fraction() > 0.9, "{preset} {index}: textured fraction {}", f.textured_fraction());
         // Depth 1-8.6 m is 7-60 px of disparity on the default 640 px rig.
         let in_range = f.depth_m.iter().filter(|z| (1.0..=8.6).contains(*z)).count() as f64 / f.depth_m.len() as f64;
         let need = if preset == Preset::Corridor { 0.85 } else { 0.97 };
-        assert!(in_range > need, "{preset}: {in_range} of the pixels at 1-8.6 m");
+        assert!(in_range > need, "{preset} {index}: {in_range} of the pixels at 1-8.6 m");
         let near = f.depth_m.iter().filter(|z| **z < 0.9).count();
-        assert_eq!(near, 0, "{preset}: something closer than 0.9 m");
+        assert_eq!(near, 0, "{preset} {index}: something closer than 0.9 m");
     }
 }
 
