@@ -10,6 +10,7 @@ pub mod cdr;
 pub mod encode;
 pub mod encoding;
 pub mod files;
+pub mod foxglove;
 pub mod image_msg;
 pub mod info;
 pub mod messages;

@@ -11,16 +11,11 @@
 
 use serde::Serialize;
 
-use super::messages::{CAMERA_INFO_TYPE, COMPRESSED_IMAGE_TYPE, IMAGE_TYPE};
-
-/// Foxglove raw image schema name.
-pub const FOXGLOVE_RAW_IMAGE_TYPE: &str = "foxglove.RawImage";
-/// Foxglove compressed image schema name.
-pub const FOXGLOVE_COMPRESSED_IMAGE_TYPE: &str = "foxglove.CompressedImage";
+use super::messages::CAMERA_INFO_TYPE;
 
 /// Whether a schema name is an image message this module can read.
 pub fn is_image_type(schema_name: &str) -> bool {
-    matches!(schema_name, IMAGE_TYPE | COMPRESSED_IMAGE_TYPE | FOXGLOVE_RAW_IMAGE_TYPE | FOXGLOVE_COMPRESSED_IMAGE_TYPE)
+    super::image_msg::is_image_schema(schema_name)
 }
 
 /// The topics a stereo source reads.
@@ -201,6 +196,7 @@ pub fn choose_stereo_topics(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::bag::messages::IMAGE_TYPE;
 
     fn t(topic: &str, ty: &str) -> TopicType {
         TopicType { topic: topic.into(), schema_name: ty.into() }
