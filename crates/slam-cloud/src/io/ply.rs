@@ -357,7 +357,7 @@ fn read_binary_body(
                             .and_then(|b| count.read(b, big_endian))
                             .ok_or_else(|| truncated(element, instance))?;
                         pos += count.size();
-                        if !(c >= 0.0) {
+                        if c.is_nan() || c < 0.0 {
                             return Err(Error::format(path, 0, format!("negative list length in '{}'", element.name)));
                         }
                         pos = pos.saturating_add((c as usize).saturating_mul(item.size()));

@@ -1,0 +1,243 @@
+//! Clouds from a disparity image and a stereo rig, or from a depth image and pinhole intrinsics.
+
+use image::{ImageBuffer, Luma, RgbImage};
+use nalgebra::Point3;
+use slam_camera::{FrameImage, StereoRig};
+use slam_disparity::DisparityImage;
+
+use crate::error::{Error, Result};
+use crate::point_cloud::PointCloud;
+
+/// Which pixels of an image become points.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImageToCloud<'a> {
+    /// Points nearer than this are dropped, metres.
+    pub min_depth_m: f32,
+    /// Points farther than this are dropped, metres (`f32::INFINITY` keeps all).
+    pub max_depth_m: f32,
+    /// Uniform sampling: keep every `stride`-th valid pixel in row-major order (1 = all).
+    pub stride: usize,
+    /// Pixel-grid step: only rows and columns that are multiples of this are visited (1 = all).
+    pub pixel_step: u32,
+    /// Optional per-pixel keep flags (`width * height`, row-major); `false` pixels are skipped.
+    pub mask: Option<&'a [bool]>,
+}
+
+/// Options of [`from_disparity`].
+pub type DisparityToCloud<'a> = ImageToCloud<'a>;
+/// Options of [`from_depth`].
+pub type DepthToCloud<'a> = ImageToCloud<'a>;
+
+impl Default for ImageToCloud<'_> {
+    fn default() -> Self {
+        Self { min_depth_m: 0.0, max_depth_m: f32::INFINITY, stride: 1, pixel_step: 1, mask: None }
+    }
+}
+
+impl ImageToCloud<'_> {
+    fn check(&self, width: u32, height: u32) -> Result<()> {
+        if !(self.min_depth_m >= 0.0 && self.max_depth_m > self.min_depth_m) {
+            return Err(Error::invalid(format!(
+                "depth range must satisfy 0 <= min < max, got {}..{} m",
+                self.min_depth_m, self.max_depth_m
+            )));
+        }
+        if self.stride == 0 || self.pixel_step == 0 {
+            return Err(Error::invalid("stride and pixel_step must be at least 1"));
+        }
+        if let Some(mask) = self.mask
+            && mask.len() != width as usize * height as usize
+        {
+            return Err(Error::AttributeLength {
+                what: "pixel mask".into(),
+                expected: width as usize * height as usize,
+                found: mask.len(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Pinhole intrinsics of a depth camera, pixels. `fy` may be negative (ICL-NUIM uses -480):
+/// it is applied as given, flipping y.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PinholeIntrinsics {
+    /// Focal length along x, pixels.
+    pub fx: f64,
+    /// Focal length along y, pixels (non-zero, may be negative).
+    pub fy: f64,
+    /// Principal point x, pixels.
+    pub cx: f64,
+    /// Principal point y, pixels.
+    pub cy: f64,
+}
+
+impl PinholeIntrinsics {
+    /// Back-projects pixel (u, v) at depth `z_m` into the camera frame.
+    pub fn back_project(&self, u: f64, v: f64, z_m: f64) -> Point3<f64> {
+        Point3::new((u - self.cx) * z_m / self.fx, (v - self.cy) * z_m / self.fy, z_m)
+    }
+}
+
+/// Shared loop: visits the selected pixels, asks `depth_at(index)` for a depth in metres
+/// (`None` = missing) and builds the cloud with pixel indices and optional colours.
+fn build(
+    width: u32,
+    height: u32,
+    opts: &ImageToCloud,
+    (fx, fy, cx, cy): (f64, f64, f64, f64),
+    colour: Option<ColourSource>,
+    depth_at: impl Fn(usize) -> Option<f32>,
+) -> PointCloud {
+    let (inv_fx, inv_fy) = ((1.0 / fx) as f32, (1.0 / fy) as f32);
+    let (cx, cy) = (cx as f32, cy as f32);
+    let step = opts.pixel_step as usize;
+    let w = width as usize;
+    let expected = (w / step + 1) * (height as usize / step + 1) / opts.stride;
+    let mut positions = Vec::with_capacity(expected);
+    let mut pixels = Vec::with_capacity(expected);
+    let mut valid_seen = 0usize;
+    for v in (0..height as usize).step_by(step) {
+        let y_scale = (v as f32 - cy) * inv_fy;
+        for u in (0..w).step_by(step) {
+            let i = v * w + u;
+            let Some(z) = depth_at(i) else { continue };
+            if !(z >= opts.min_depth_m && z <= opts.max_depth_m) {
+                continue;
+            }
+            if opts.mask.is_some_and(|m| !m.get(i).copied().unwrap_or(false)) {
+                continue;
+            }
+            valid_seen += 1;
+            if opts.stride > 1 && !(valid_seen - 1).is_multiple_of(opts.stride) {
+                continue;
+            }
+            let p = Point3::new((u as f32 - cx) * inv_fx * z, y_scale * z, z);
+            if p.x.is_finite() && p.y.is_finite() {
+                positions.push(p);
+                pixels.push(i as u32);
+            }
+        }
+    }
+    let colors = colour.map(|c| pixels.iter().map(|&i| c.at(i as usize)).collect());
+    PointCloud { positions, colors, normals: None, covariances: None, pixels: Some(pixels) }
+}
+
+/// Where point colours come from: interleaved RGB or grey bytes, row-major.
+#[derive(Clone, Copy)]
+enum ColourSource<'a> {
+    Rgb(&'a [u8]),
+    Gray(&'a [u8]),
+}
+
+impl ColourSource<'_> {
+    fn of(img: &FrameImage) -> ColourSource<'_> {
+        match img {
+            FrameImage::Rgb(c) => ColourSource::Rgb(c.as_raw()),
+            FrameImage::Gray(g) => ColourSource::Gray(g.as_raw()),
+        }
+    }
+
+    #[inline]
+    fn at(self, i: usize) -> [u8; 3] {
+        match self {
+            Self::Rgb(raw) => match raw.get(3 * i..3 * i + 3) {
+                Some([r, g, b]) => [*r, *g, *b],
+                _ => [0, 0, 0],
+            },
+            Self::Gray(raw) => {
+                let v = raw.get(i).copied().unwrap_or(0);
+                [v, v, v]
+            }
+        }
+    }
+}
+
+/// Back-projects every valid disparity into the left camera frame (x right, y down, z
+/// forward, metres) with [`StereoRig::back_project`] semantics: Z = fx*b/d,
+/// X = (u - cx) Z / fx, Y = (v - cy) Z / fy. Colours come from the left image `colour`
+/// (grey is replicated); `pixels` holds each point's `v * width + u`.
+///
+/// Non-finite or non-positive disparities are skipped; the output never holds NaN.
+pub fn from_disparity(
+    disparity: &DisparityImage,
+    rig: &StereoRig,
+    colour: Option<&FrameImage>,
+    opts: &DisparityToCloud,
+) -> Result<PointCloud> {
+    let (w, h) = (disparity.width, disparity.height);
+    if (rig.width, rig.height) != (w, h) {
+        return Err(Error::SizeMismatch {
+            what: "disparity image vs stereo rig".into(),
+            expected_w: rig.width,
+            expected_h: rig.height,
+            found_w: w,
+            found_h: h,
+        });
+    }
+    if disparity.data_px.len() != w as usize * h as usize {
+        return Err(Error::AttributeLength {
+            what: "disparity data".into(),
+            expected: w as usize * h as usize,
+            found: disparity.data_px.len(),
+        });
+    }
+    if let Some(c) = colour
+        && (c.width(), c.height()) != (w, h)
+    {
+        return Err(Error::SizeMismatch {
+            what: "colour image vs disparity image".into(),
+            expected_w: w,
+            expected_h: h,
+            found_w: c.width(),
+            found_h: c.height(),
+        });
+    }
+    rig.validate().map_err(|e| Error::invalid(e.to_string()))?;
+    opts.check(w, h)?;
+    let fb = rig.focal_baseline() as f32;
+    let data = &disparity.data_px;
+    Ok(build(w, h, opts, (rig.fx, rig.fy, rig.cx, rig.cy), colour.map(ColourSource::of), |i| {
+        let d = data.get(i).copied().unwrap_or(f32::NAN);
+        (d > 0.0 && d.is_finite()).then(|| fb / d)
+    }))
+}
+
+/// Back-projects a 16-bit depth image (`depth_scale` units per metre, e.g. 5000 for TUM and
+/// ICL-NUIM, 1000 for many sensors; 0 = missing) with pinhole `intrinsics`. Colours come from
+/// `colour` when given; `pixels` holds each point's `v * width + u`.
+pub fn from_depth(
+    depth: &ImageBuffer<Luma<u16>, Vec<u16>>,
+    depth_scale: f32,
+    intrinsics: &PinholeIntrinsics,
+    colour: Option<&RgbImage>,
+    opts: &DepthToCloud,
+) -> Result<PointCloud> {
+    let (w, h) = depth.dimensions();
+    if !(depth_scale.is_finite() && depth_scale > 0.0) {
+        return Err(Error::invalid(format!("depth_scale must be positive (units per metre), got {depth_scale}")));
+    }
+    let k = intrinsics;
+    if ![k.fx, k.fy, k.cx, k.cy].iter().all(|v| v.is_finite()) || k.fx == 0.0 || k.fy == 0.0 {
+        return Err(Error::invalid(format!("intrinsics must be finite with non-zero focal lengths, got {k:?}")));
+    }
+    if let Some(c) = colour
+        && c.dimensions() != (w, h)
+    {
+        return Err(Error::SizeMismatch {
+            what: "colour image vs depth image".into(),
+            expected_w: w,
+            expected_h: h,
+            found_w: c.width(),
+            found_h: c.height(),
+        });
+    }
+    opts.check(w, h)?;
+    let inv_scale = 1.0 / depth_scale;
+    let raw = depth.as_raw();
+    let source = colour.map(|c| ColourSource::Rgb(c.as_raw()));
+    Ok(build(w, h, opts, (k.fx, k.fy, k.cx, k.cy), source, |i| {
+        let d = raw.get(i).copied().unwrap_or(0);
+        (d > 0).then(|| f32::from(d) * inv_scale)
+    }))
+}
