@@ -204,6 +204,33 @@ impl RosCameraInfo {
 mod tests {
     use super::*;
 
+    /// A big-endian `sensor_msgs/msg/Image`, laid out by hand (offsets relative to the payload).
+    #[test]
+    fn big_endian_image_decodes() {
+        let mut m = vec![0u8, 0, 0, 0]; // CDR_BE
+        m.extend_from_slice(&7i32.to_be_bytes()); // 0: sec
+        m.extend_from_slice(&9u32.to_be_bytes()); // 4: nanosec
+        m.extend_from_slice(&2u32.to_be_bytes()); // 8: frame_id length
+        m.extend_from_slice(b"f\0"); // 12
+        m.extend_from_slice(&[0, 0]); // 14: pad to 16
+        m.extend_from_slice(&1u32.to_be_bytes()); // 16: height
+        m.extend_from_slice(&2u32.to_be_bytes()); // 20: width
+        m.extend_from_slice(&6u32.to_be_bytes()); // 24: encoding length
+        m.extend_from_slice(b"mono8\0"); // 28..34
+        m.push(1); // 34: is_bigendian
+        m.push(0); // 35: pad to 36
+        m.extend_from_slice(&2u32.to_be_bytes()); // 36: step
+        m.extend_from_slice(&2u32.to_be_bytes()); // 40: data length
+        m.extend_from_slice(&[5, 6]);
+        let img = RosImage::decode(&m).unwrap();
+        assert_eq!(img.header, RosHeader { stamp: RosTime { sec: 7, nanosec: 9 }, frame_id: "f" });
+        assert_eq!((img.height, img.width, img.encoding, img.is_bigendian, img.step), (1, 2, "mono8", true, 2));
+        assert_eq!(img.data, &[5, 6]);
+        for cut in 0..m.len() {
+            assert!(RosImage::decode(&m[..cut]).is_err(), "cut at {cut}");
+        }
+    }
+
     #[test]
     fn time_round_trips_through_seconds() {
         let t = RosTime::from_secs_f64(1.25);

@@ -391,8 +391,8 @@ impl StereoSource for BagStereoSource {
 
 /// What the first messages of a bag tell: camera infos and left stamps.
 struct Probe {
-    left_info: Option<(usize, RosCameraInfo)>,
-    right_info: Option<(usize, RosCameraInfo)>,
+    left_info: Option<RosCameraInfo>,
+    right_info: Option<RosCameraInfo>,
     left_stamps_s: Vec<f64>,
     warnings: Vec<String>,
 }
@@ -427,7 +427,7 @@ impl Probe {
                             let info = RosCameraInfo::decode(&message.data).map_err(|e| {
                                 bag_error(path, topic, 0, format!("cannot decode {CAMERA_INFO_TYPE}: {e}"))
                             })?;
-                            *slot = Some((0, info));
+                            *slot = Some(info);
                         }
                     }
                 }
@@ -463,7 +463,7 @@ impl Probe {
                 ),
             ));
         };
-        let (Some((_, l)), Some((_, r))) = (&self.left_info, &self.right_info) else {
+        let (Some(l), Some(r)) = (&self.left_info, &self.right_info) else {
             let missing = if self.left_info.is_none() { li_topic } else { ri_topic };
             return Err(bag_error(path, missing, 0, "camera info topic has no messages: pass a rig override"));
         };
