@@ -27,6 +27,14 @@ pub fn as_ndarray<'py>(obj: &Bound<'py, PyAny>, what: &str) -> PyResult<Bound<'p
     converted.cast_into::<PyUntypedArray>().map_err(|_| invalid(format!("{what}: numpy.asarray did not give an array")))
 }
 
+/// A shape as Python prints it: `(3, 2)`, `(5,)`.
+pub fn shape_str(shape: &[usize]) -> String {
+    match shape {
+        [one] => format!("({one},)"),
+        _ => format!("({})", shape.iter().map(usize::to_string).collect::<Vec<_>>().join(", ")),
+    }
+}
+
 /// The dtype name of an array (`float32`, `uint8`, ...).
 fn dtype_name(a: &Bound<'_, PyUntypedArray>) -> String {
     a.dtype().to_string()
@@ -35,7 +43,7 @@ fn dtype_name(a: &Bound<'_, PyUntypedArray>) -> String {
 fn check_n_by_3(a: &Bound<'_, PyUntypedArray>, what: &str) -> PyResult<usize> {
     let shape = a.shape();
     if shape.len() != 2 || shape[1] != 3 {
-        return Err(invalid(format!("{what}: expected an array of shape (N, 3), got shape {shape:?}")));
+        return Err(invalid(format!("{what}: expected an array of shape (N, 3), got shape {}", shape_str(shape))));
     }
     Ok(shape[0])
 }
@@ -193,7 +201,7 @@ pub fn image_arg<'py>(obj: &Bound<'py, PyAny>, what: &str) -> PyResult<ImageArg<
     let grey = shape.len() == 2;
     let rgb = shape.len() == 3 && shape[2] == 3;
     if !grey && !rgb {
-        return Err(invalid(format!("{what}: expected shape (H, W) grey or (H, W, 3) RGB, got {shape:?}")));
+        return Err(invalid(format!("{what}: expected shape (H, W) grey or (H, W, 3) RGB, got {}", shape_str(&shape))));
     }
     if !a.dtype().is_equiv_to(&numpy::dtype::<u8>(a.py())) {
         return Err(invalid(format!(
@@ -226,7 +234,7 @@ pub fn float_image(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<(Vec<f32>, u3
     let a = as_ndarray(obj, what)?;
     let shape = a.shape().to_vec();
     if shape.len() != 2 {
-        return Err(invalid(format!("{what}: expected a 2-D (H, W) array, got shape {shape:?}")));
+        return Err(invalid(format!("{what}: expected a 2-D (H, W) array, got shape {}", shape_str(&shape))));
     }
     let (w, h) = image_dims(&shape, what)?;
     let data = if let Ok(a32) = a.cast::<PyArray2<f32>>() {
@@ -244,7 +252,7 @@ pub fn bool_image(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<(Vec<bool>, u3
     let a = as_ndarray(obj, what)?;
     let shape = a.shape().to_vec();
     if shape.len() != 2 {
-        return Err(invalid(format!("{what}: expected a 2-D (H, W) array, got shape {shape:?}")));
+        return Err(invalid(format!("{what}: expected a 2-D (H, W) array, got shape {}", shape_str(&shape))));
     }
     let (w, h) = image_dims(&shape, what)?;
     let b = a
@@ -276,7 +284,7 @@ pub fn image_to_array<T: numpy::Element>(
 pub fn pose_from_view(m: ArrayView2<'_, f64>, what: &str) -> PyResult<Isometry3<f64>> {
     let shape = m.shape();
     if !((shape[0] == 4 || shape[0] == 3) && shape[1] == 4) {
-        return Err(invalid(format!("{what}: expected a (4, 4) or (3, 4) matrix, got shape {shape:?}")));
+        return Err(invalid(format!("{what}: expected a (4, 4) or (3, 4) matrix, got shape {}", shape_str(shape))));
     }
     if !m.iter().all(|v| v.is_finite()) {
         return Err(invalid(format!("{what}: matrix has NaN or infinite entries")));
@@ -303,7 +311,7 @@ pub fn pose_from_view(m: ArrayView2<'_, f64>, what: &str) -> PyResult<Isometry3<
 pub fn pose_from_array(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Isometry3<f64>> {
     let a = float64_array(obj, what)?;
     if a.ndim() != 2 {
-        return Err(invalid(format!("{what}: expected a (4, 4) or (3, 4) matrix, got shape {:?}", a.shape())));
+        return Err(invalid(format!("{what}: expected a (4, 4) or (3, 4) matrix, got shape {}", shape_str(a.shape()))));
     }
     let a2 = a.cast::<PyArray2<f64>>().map_err(|e| invalid(format!("{what}: {e}")))?.readonly();
     pose_from_view(a2.as_array(), what)
@@ -313,7 +321,10 @@ pub fn pose_from_array(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Isometry3
 pub fn poses_from_array(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<Isometry3<f64>>> {
     let a = float64_array(obj, what)?;
     if a.ndim() != 3 {
-        return Err(invalid(format!("{what}: expected an (N, 4, 4) or (N, 3, 4) array, got shape {:?}", a.shape())));
+        return Err(invalid(format!(
+            "{what}: expected an (N, 4, 4) or (N, 3, 4) array, got shape {}",
+            shape_str(a.shape())
+        )));
     }
     let a3 = a.cast::<PyArray3<f64>>().map_err(|e| invalid(format!("{what}: {e}")))?.readonly();
     a3.as_array().axis_iter(Axis(0)).enumerate().map(|(i, m)| pose_from_view(m, &format!("{what}[{i}]"))).collect()
@@ -354,4 +365,28 @@ pub fn poses_to_array<'py>(py: Python<'py>, poses: &[Isometry3<f64>]) -> Bound<'
 /// A 1-D float64 array.
 pub fn vec_to_array1(py: Python<'_>, v: Vec<f64>) -> Bound<'_, PyArray1<f64>> {
     Array1::from_vec(v).into_pyarray(py)
+}
+
+/// An owned frame image from a `(H, W)` or `(H, W, 3)` uint8 array (the pipeline keeps its
+/// frames, so the pixels are copied once).
+pub fn frame_image_from_array(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<slam_camera::FrameImage> {
+    let a = as_ndarray(obj, what)?;
+    let shape = a.shape().to_vec();
+    let grey = shape.len() == 2;
+    if !(grey || (shape.len() == 3 && shape[2] == 3)) {
+        return Err(invalid(format!("{what}: expected shape (H, W) grey or (H, W, 3) RGB, got {}", shape_str(&shape))));
+    }
+    if !a.dtype().is_equiv_to(&numpy::dtype::<u8>(a.py())) {
+        return Err(invalid(format!("{what}: expected dtype uint8, got {}", dtype_name(&a))));
+    }
+    let (width, height) = image_dims(&shape, what)?;
+    let bad = || invalid(format!("{what}: pixel buffer does not match its {width}x{height} shape"));
+    if grey {
+        let g = a.cast::<PyArray2<u8>>().map_err(|e| invalid(format!("{what}: {e}")))?.readonly();
+        let data: Vec<u8> = g.as_array().iter().copied().collect();
+        return image::GrayImage::from_raw(width, height, data).map(slam_camera::FrameImage::Gray).ok_or_else(bad);
+    }
+    let c = a.cast::<PyArray3<u8>>().map_err(|e| invalid(format!("{what}: {e}")))?.readonly();
+    let data: Vec<u8> = c.as_array().iter().copied().collect();
+    image::RgbImage::from_raw(width, height, data).map(slam_camera::FrameImage::Rgb).ok_or_else(bad)
 }

@@ -263,7 +263,8 @@ pub fn read_kitti(py: Python<'_>, path: PathBuf) -> PyResult<PyStereoSequence> {
 }
 
 /// Opens a stereo folder (`left/`, `right/` and `rig.toml`, a KITTI `calib.txt` or ROS
-/// CameraInfo YAML files), or any layout `read_kitti` reads; `rig` names a rig file explicitly.
+/// CameraInfo YAML files), optional `poses.txt`/`groundtruth.txt`; `rig` names a rig file
+/// explicitly.
 #[pyfunction]
 #[pyo3(signature = (path, rig=None))]
 pub fn read_stereo_folder(py: Python<'_>, path: PathBuf, rig: Option<PathBuf>) -> PyResult<PyStereoSequence> {

@@ -12,6 +12,7 @@ pub mod error;
 pub mod metrics;
 pub mod registration;
 pub mod sim;
+pub mod slam;
 
 use pyo3::prelude::*;
 
@@ -26,5 +27,6 @@ fn slam_rs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     datasets::register(m)?;
     metrics::register(m)?;
     sim::register(m)?;
+    slam::register(m)?;
     Ok(())
 }

@@ -49,6 +49,11 @@ pub struct PySimSequence {
 }
 
 impl PySimSequence {
+    /// The Rust sequence.
+    pub fn sequence(&self) -> &Sequence {
+        &self.inner
+    }
+
     fn render(&self, py: Python<'_>, index: usize) -> PyResult<PySimFrame> {
         let seq = &self.inner;
         let f = py.detach(|| seq.frame(index)).py()?;

@@ -1,0 +1,345 @@
+//! `slam_rs.Slam` (frame-by-frame stereo odometry with numpy images) and `slam_rs.run` (a whole
+//! sequence, as `slam-rs run` does it).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use nalgebra::Isometry3;
+use numpy::{PyArray1, PyArray2, PyArray3};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+use slam_camera::{Pose, StereoFrame, StereoRig, StereoSource, Trajectory, TrajectoryFormat};
+use slam_map::odometry::{FrameReport, OdometrySettings, StereoOdometry};
+use slam_map::voxel_map::ExportFilter;
+use slam_map::{EvalSettings, TrajectoryMetrics};
+
+use crate::arrays::{flat_to_array2, frame_image_from_array, pose_to_array, poses_to_array, vec_to_array1};
+use crate::cloud::PyPointCloud;
+use crate::datasets::{PyStereoRig, PyStereoSequence};
+use crate::error::{Kind, PyResultExt, invalid, new_err};
+use crate::metrics::json_to_py;
+use crate::registration::parse_method;
+use crate::sim::PySimSequence;
+
+/// Disparities searched by default for `rig`: `fx * baseline / 3 m` rounded up to 16, in
+/// 64..=128 (as `slam-rs run`).
+fn auto_num_disparities(rig: &StereoRig) -> u32 {
+    ((rig.focal_baseline() / 3.0 / 16.0).ceil() * 16.0).clamp(64.0, 128.0) as u32
+}
+
+/// Pipeline settings from the keyword arguments shared by `Slam` and `run`.
+#[allow(clippy::too_many_arguments)]
+fn settings(
+    rig: &StereoRig,
+    method: &str,
+    voxel: Option<f32>,
+    max_depth: Option<f32>,
+    num_disparities: Option<u32>,
+    loop_closure: bool,
+    max_iterations: usize,
+    local_map_keyframes: usize,
+    min_fitness: f64,
+) -> PyResult<OdometrySettings> {
+    let mut s = OdometrySettings {
+        method: parse_method(method)?,
+        voxel_m: voxel,
+        max_depth_m: max_depth,
+        loop_closure,
+        max_iterations,
+        local_map_keyframes,
+        min_fitness,
+        ..OdometrySettings::default()
+    };
+    s.matcher.num_disparities = num_disparities.unwrap_or_else(|| auto_num_disparities(rig));
+    Ok(s)
+}
+
+/// A frame report as a dict: the Rust `FrameReport` fields, with `T_world_camera` as a `(4, 4)`
+/// array under `pose`.
+fn report_to_py<'py>(py: Python<'py>, report: &FrameReport) -> PyResult<Bound<'py, PyAny>> {
+    let value = serde_json::to_value(report).map_err(|e| new_err(Kind::Slam, format!("frame report: {e}")))?;
+    let d = json_to_py(py, &value)?;
+    if let Ok(dict) = d.cast::<PyDict>() {
+        dict.del_item("T_world_camera")?;
+        dict.set_item("pose", pose_to_array(py, &report.T_world_camera))?;
+    }
+    Ok(d)
+}
+
+fn loops_to_py<'py>(py: Python<'py>, odometry: &StereoOdometry) -> PyResult<Bound<'py, PyAny>> {
+    let value = serde_json::to_value(odometry.loop_closures())
+        .map_err(|e| new_err(Kind::Slam, format!("loop closures: {e}")))?;
+    json_to_py(py, &value)
+}
+
+/// Stereo odometry and mapping, one frame at a time: disparity -> coloured cloud -> GICP against
+/// a keyframe local map, loop closure and pose-graph optimisation.
+///
+/// `Slam(rig, method="gicp", voxel=None, max_depth=None, num_disparities=None, loop_closure=True,
+/// ...)`; then `process(left, right)` per frame (uint8 `(H, W)` or `(H, W, 3)` images of the
+/// rig's size). Defaults equal `slam-rs run`'s.
+#[pyclass(name = "Slam", module = "slam_rs")]
+pub struct PySlam {
+    inner: StereoOdometry,
+    next_index: usize,
+}
+
+#[pymethods]
+impl PySlam {
+    /// A pipeline for frames of `rig` (a `StereoRig`). `voxel` (metres) defaults to the first
+    /// frame's median depth / 60; `max_depth` to `fx * baseline / 3`; `num_disparities` to
+    /// `fx * baseline / 3 m` rounded up to 16 within 64..128.
+    #[new]
+    #[pyo3(signature = (rig, *, method="gicp", voxel=None, max_depth=None, num_disparities=None, loop_closure=true,
+        max_iterations=30, local_map_keyframes=5, min_fitness=0.3))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        rig: PyRef<'_, PyStereoRig>,
+        method: &str,
+        voxel: Option<f32>,
+        max_depth: Option<f32>,
+        num_disparities: Option<u32>,
+        loop_closure: bool,
+        max_iterations: usize,
+        local_map_keyframes: usize,
+        min_fitness: f64,
+    ) -> PyResult<Self> {
+        let rig = rig.inner;
+        let s = settings(
+            &rig,
+            method,
+            voxel,
+            max_depth,
+            num_disparities,
+            loop_closure,
+            max_iterations,
+            local_map_keyframes,
+            min_fitness,
+        )?;
+        Ok(Self { inner: StereoOdometry::new(rig, s).py()?, next_index: 0 })
+    }
+
+    /// Processes the next stereo pair (GIL released); returns the frame report as a dict:
+    /// `index`, `timestamp_s`, `pose` (`(4, 4)` T_world_camera before later loop closures),
+    /// `points`, `registration_points`, `fitness`, `rmse_m`, `iterations`, `flags`, `timings`.
+    /// `timestamp` defaults to the frame index.
+    #[pyo3(signature = (left, right, timestamp=None))]
+    fn process<'py>(
+        &mut self,
+        py: Python<'py>,
+        left: &Bound<'py, PyAny>,
+        right: &Bound<'py, PyAny>,
+        timestamp: Option<f64>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let l = frame_image_from_array(left, "left")?;
+        let r = frame_image_from_array(right, "right")?;
+        let index = self.next_index;
+        let frame = StereoFrame::new(index, timestamp.unwrap_or(index as f64), l, r).py()?;
+        let odometry = &mut self.inner;
+        let report = py.detach(|| odometry.process(&frame)).py()?;
+        self.next_index += 1;
+        report_to_py(py, &report)
+    }
+
+    /// Camera-to-world pose of every processed frame (loop closures applied), `(N, 4, 4)`.
+    #[getter]
+    fn trajectory<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
+        poses_to_array(py, &self.inner.trajectory())
+    }
+
+    /// Time stamps of the processed frames, seconds, `(N,)`.
+    #[getter]
+    fn timestamps<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        vec_to_array1(py, self.inner.timestamps())
+    }
+
+    /// Number of keyframes so far.
+    #[getter]
+    fn keyframes(&self) -> usize {
+        self.inner.keyframes().len()
+    }
+
+    /// Accepted loop closures, a list of dicts.
+    #[getter]
+    fn loop_closures<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        loops_to_py(py, &self.inner)
+    }
+
+    /// The registration voxel in use (known after the first frame), metres.
+    #[getter]
+    fn voxel(&self) -> Option<f32> {
+        self.inner.voxel_m()
+    }
+
+    /// The disparity of the last frame, `(H, W)` float32, NaN invalid.
+    #[getter]
+    fn last_disparity<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f32>> {
+        let d = self.inner.last_disparity();
+        flat_to_array2(py, d.data_px.clone(), d.height as usize, d.width as usize)
+    }
+
+    /// The global coloured map: every keyframe cloud at its optimised pose, voxel-merged.
+    fn map(&self, py: Python<'_>) -> PyResult<PyPointCloud> {
+        let odometry = &self.inner;
+        let (_, cloud) = py.detach(|| odometry.build_map(&ExportFilter::default())).py()?;
+        Ok(PyPointCloud::from_cloud(cloud))
+    }
+
+    fn __repr__(&self) -> String {
+        format!("Slam({} frames, {} keyframes)", self.next_index, self.inner.keyframes().len())
+    }
+}
+
+/// What `run` consumed, all Rust-side so it can run without the GIL.
+struct RunOutput {
+    reports: Vec<FrameReport>,
+    skipped: Vec<String>,
+    trajectory: Vec<Isometry3<f64>>,
+    timestamps: Vec<f64>,
+    map: slam_cloud::PointCloud,
+    metrics: Option<TrajectoryMetrics>,
+    wall_s: f64,
+    odometry: StereoOdometry,
+}
+
+fn run_source(
+    source: &mut dyn StereoSource,
+    settings: OdometrySettings,
+    max_frames: Option<usize>,
+) -> slam_map::Result<RunOutput> {
+    let ground_truth: Option<Vec<Pose>> = source.ground_truth().map(<[Pose]>::to_vec);
+    let mut odometry = StereoOdometry::new(*source.rig(), settings)?;
+    let mut reports = Vec::new();
+    let mut skipped = Vec::new();
+    let start = Instant::now();
+    for item in (&mut *source).take(max_frames.unwrap_or(usize::MAX)) {
+        match item {
+            Ok(frame) => reports.push(odometry.process(&frame)?),
+            Err(e) => skipped.push(e.to_string()),
+        }
+    }
+    let wall_s = start.elapsed().as_secs_f64();
+    let trajectory = odometry.trajectory();
+    let (_, map) = odometry.build_map(&ExportFilter::default())?;
+    let metrics = match ground_truth {
+        Some(gt) => {
+            let idx: Vec<usize> = reports.iter().map(|r| r.index).collect();
+            let first = idx.first().and_then(|&i| gt.get(i)).map(|p| p.inverse()).unwrap_or_else(Pose::identity);
+            let gt_rel: Vec<Pose> = idx.iter().filter_map(|&i| gt.get(i)).map(|p| first * p).collect();
+            if gt_rel.len() == trajectory.len() && gt_rel.len() >= 2 {
+                Some(slam_map::evaluate(&trajectory, &gt_rel, &EvalSettings::default())?)
+            } else {
+                None
+            }
+        }
+        None => None,
+    };
+    Ok(RunOutput { timestamps: odometry.timestamps(), reports, skipped, trajectory, map, metrics, wall_s, odometry })
+}
+
+/// Writes trajectory.txt (TUM), trajectory_kitti.txt, map.ply and report.json into `dir`.
+fn write_outputs(dir: &Path, out: &RunOutput, summary: &serde_json::Value) -> PyResult<()> {
+    std::fs::create_dir_all(dir).map_err(|e| new_err(Kind::DataFile, format!("{}: {e}", dir.display())))?;
+    let traj = Trajectory { timestamps_s: out.timestamps.clone(), poses: out.trajectory.clone() };
+    traj.write(&dir.join("trajectory.txt"), TrajectoryFormat::Tum).py()?;
+    traj.write(&dir.join("trajectory_kitti.txt"), TrajectoryFormat::Kitti).py()?;
+    slam_cloud::io::write_cloud(&dir.join("map.ply"), &out.map).py()?;
+    let mut full = summary.clone();
+    full["per_frame"] = serde_json::to_value(&out.reports).unwrap_or_default();
+    let text = serde_json::to_string_pretty(&full).map_err(|e| new_err(Kind::Slam, format!("report.json: {e}")))?;
+    let path = dir.join("report.json");
+    std::fs::write(&path, text).map_err(|e| new_err(Kind::DataFile, format!("{}: {e}", path.display())))
+}
+
+/// Opens what `run` was given: a `SimSequence`, a `StereoSequence`, `"sim:<preset>"` or a folder.
+fn open_input(input: &Bound<'_, PyAny>) -> PyResult<Box<dyn StereoSource>> {
+    if let Ok(sim) = input.cast::<PySimSequence>() {
+        return Ok(Box::new(sim.get().sequence().clone().into_source()));
+    }
+    if let Ok(seq) = input.cast::<PyStereoSequence>() {
+        return Ok(Box::new(seq.get().inner.clone()));
+    }
+    let text: PathBuf = input
+        .extract()
+        .map_err(|_| invalid("input: expected a path, 'sim:<preset>', a StereoSequence or a SimSequence"))?;
+    if let Some(preset) = text.to_str().and_then(|s| s.strip_prefix("sim:")) {
+        let preset = slam_sim::Preset::from_name(preset).py()?;
+        let seq = preset.sequence(&slam_sim::SimConfig::default()).py()?;
+        return Ok(Box::new(seq.into_source()));
+    }
+    if slam_camera::kitti::is_kitti_layout(&text) {
+        return Ok(Box::new(slam_camera::open_kitti(&text).py()?));
+    }
+    Ok(Box::new(slam_camera::open_folder(&text, None).py()?))
+}
+
+/// Runs the whole pipeline over a sequence, like `slam-rs run`, with the GIL released.
+///
+/// `input`: a KITTI or stereo folder path, `"sim:<preset>"`, a `StereoSequence` or a
+/// `SimSequence`. With `out`, writes trajectory.txt (TUM), trajectory_kitti.txt, map.ply and
+/// report.json there. Returns a dict: `trajectory` `(N, 4, 4)`, `timestamps`, `map`
+/// (`PointCloud`), `per_frame` (list of frame reports), `keyframes`, `loop_closures`,
+/// `voxel_m`, `num_disparities`, `wall_s`, `frames_per_s`, `skipped_frames`, and `metrics`
+/// (as `evaluate_trajectory`, against the input's ground truth re-anchored at the first frame)
+/// or None.
+#[pyfunction]
+#[pyo3(signature = (input, out=None, *, method="gicp", voxel=None, max_depth=None, num_disparities=None,
+    loop_closure=true, max_frames=None))]
+#[allow(clippy::too_many_arguments)]
+pub fn run<'py>(
+    py: Python<'py>,
+    input: &Bound<'py, PyAny>,
+    out: Option<PathBuf>,
+    method: &str,
+    voxel: Option<f32>,
+    max_depth: Option<f32>,
+    num_disparities: Option<u32>,
+    loop_closure: bool,
+    max_frames: Option<usize>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let mut source = open_input(input)?;
+    let defaults = OdometrySettings::default();
+    let s = settings(
+        source.rig(),
+        method,
+        voxel,
+        max_depth,
+        num_disparities,
+        loop_closure,
+        defaults.max_iterations,
+        defaults.local_map_keyframes,
+        defaults.min_fitness,
+    )?;
+    let num_disparities = s.matcher.num_disparities;
+    let result = py.detach(|| run_source(source.as_mut(), s, max_frames)).py()?;
+    if result.reports.is_empty() {
+        return Err(invalid(format!("input: no frame could be processed ({} skipped)", result.skipped.len())));
+    }
+    let n = result.reports.len() as f64;
+    let summary = serde_json::json!({
+        "frames": result.reports.len(), "skipped_frames": result.skipped, "method": parse_method(method)?.name(),
+        "voxel_m": result.odometry.voxel_m(), "num_disparities": num_disparities, "wall_s": result.wall_s,
+        "frames_per_s": n / result.wall_s.max(1e-9), "keyframes": result.odometry.keyframes().len(),
+        "loop_closures": result.odometry.loop_closures(), "map_points": result.map.len(), "metrics": result.metrics,
+    });
+    if let Some(dir) = &out {
+        write_outputs(dir, &result, &summary)?;
+    }
+    let d = json_to_py(py, &summary)?.cast_into::<PyDict>()?;
+    d.set_item("trajectory", poses_to_array(py, &result.trajectory))?;
+    d.set_item("timestamps", vec_to_array1(py, result.timestamps.clone()))?;
+    let per_frame = PyList::empty(py);
+    for r in &result.reports {
+        per_frame.append(report_to_py(py, r)?)?;
+    }
+    d.set_item("per_frame", per_frame)?;
+    d.set_item("map", Py::new(py, PyPointCloud::from_cloud(result.map))?)?;
+    Ok(d)
+}
+
+/// Adds this module's functions and classes.
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PySlam>()?;
+    m.add_function(wrap_pyfunction!(run, m)?)?;
+    Ok(())
+}

@@ -1,0 +1,51 @@
+"""Slam (frame by frame) and run (a whole sequence) against the simulator's exact poses."""
+
+import json
+
+import numpy as np
+import pytest
+
+import slam_rs
+
+
+@pytest.fixture(scope="module")
+def lateral():
+    return slam_rs.simulate("lateral", frames=8, width=320, height=240)
+
+
+def test_slam_frame_by_frame_tracks_ground_truth(lateral):
+    slam = slam_rs.Slam(lateral.rig)
+    for i, f in enumerate(lateral):
+        report = slam.process(f.left, f.right, timestamp=f.timestamp)
+        assert report["index"] == i and report["pose"].shape == (4, 4)
+    traj = slam.trajectory
+    assert traj.shape == (8, 4, 4)
+    m = slam_rs.evaluate_trajectory(traj, lateral.poses)
+    assert m["ate"]["translation_m"]["rmse"] < 0.05, m["ate"]
+    end_error = np.linalg.norm(traj[-1][:3, 3] - lateral.poses[-1][:3, 3])
+    assert end_error < 0.1
+    cloud = slam.map()
+    assert len(cloud) > 1000 and cloud.colors is not None
+    assert slam.last_disparity.shape == (240, 320)
+    with pytest.raises(slam_rs.InvalidInputError, match="rig is"):
+        slam.process(np.zeros((10, 10), np.uint8), np.zeros((10, 10), np.uint8))
+
+
+def test_run_writes_outputs_and_evaluates(lateral, tmp_path):
+    result = slam_rs.run(lateral, out=tmp_path, loop_closure=False)
+    assert result["frames"] == 8 and result["trajectory"].shape == (8, 4, 4)
+    assert result["metrics"]["ate"]["translation_m"]["rmse"] < 0.05
+    for name in ["trajectory.txt", "trajectory_kitti.txt", "map.ply", "report.json"]:
+        assert (tmp_path / name).is_file(), name
+    ts, poses = slam_rs.read_trajectory(tmp_path / "trajectory.txt")
+    np.testing.assert_allclose(poses, result["trajectory"], atol=1e-6)
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert len(report["per_frame"]) == 8
+    assert len(slam_rs.PointCloud.read(tmp_path / "map.ply")) == len(result["map"])
+
+
+def test_run_rejects_unknown_input(tmp_path):
+    with pytest.raises(slam_rs.DataFileError):
+        slam_rs.run(str(tmp_path / "nothing"))
+    with pytest.raises(slam_rs.InvalidInputError):
+        slam_rs.run(42)
