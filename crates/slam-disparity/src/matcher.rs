@@ -22,6 +22,7 @@ struct BandScratch {
     wta: Vec<WtaResult>,
     right_cost: Vec<u32>,
     right_d: Vec<i32>,
+    pass: Vec<bool>,
 }
 
 /// Where the valid output lies for one image size.
@@ -154,7 +155,8 @@ impl Matcher {
     }
 
     /// Disparity of the right view from the last frame: each right pixel takes the disparity of the
-    /// lowest-cost left winner that maps onto it (NaN where none does). Unvalidated.
+    /// lowest-cost left winner that passed the texture and uniqueness tests and maps onto it (NaN where
+    /// none does); this is what the left-right check compares with.
     pub fn last_right_disparity(&self) -> DisparityImage {
         DisparityImage { width: self.last_size.0, height: self.last_size.1, data_px: self.right_disparity.clone() }
     }
@@ -373,10 +375,21 @@ impl Band<'_> {
         let m = 2 * g.radius + 1;
         s.right_cost.fill(u32::MAX);
         s.right_d.fill(i32::MIN);
+        // Pass 1: texture and uniqueness; survivors compete for their right pixel.
+        s.pass.clear();
+        let mut tex_sum: u32 = s.tex_colsum.iter().take(m).sum();
         for (i, res) in wta.iter().enumerate() {
+            if i > 0 {
+                tex_sum = tex_sum + s.tex_colsum.get(i + m - 1).copied().unwrap_or(0)
+                    - s.tex_colsum.get(i - 1).copied().unwrap_or(0);
+            }
+            let textured = self.texture.is_none() || tex_sum >= p.texture_threshold;
+            let ok = textured && res.unique;
+            s.pass.push(ok);
             let d = g.max_d - i32::from(res.k);
             let xr = (g.x_lo + i) as i64 - i64::from(d);
-            if let Some(xr) = usize::try_from(xr).ok().filter(|&v| v < g.width)
+            if ok
+                && let Some(xr) = usize::try_from(xr).ok().filter(|&v| v < g.width)
                 && res.cost < s.right_cost[xr]
             {
                 s.right_cost[xr] = res.cost;
@@ -388,18 +401,11 @@ impl Band<'_> {
                 *rv = rd as f32;
             }
         }
-        let mut tex_sum: u32 = s.tex_colsum.iter().take(m).sum();
-        for (i, res) in wta.iter().enumerate() {
-            if i > 0 {
-                tex_sum = tex_sum + s.tex_colsum.get(i + m - 1).copied().unwrap_or(0)
-                    - s.tex_colsum.get(i - 1).copied().unwrap_or(0);
-            }
+        // Pass 2: left-right consistency and refinement.
+        for (i, (res, &ok)) in wta.iter().zip(&s.pass).enumerate() {
             let x = g.x_lo + i;
             c_row[x] = res.cost;
-            if self.texture.is_some() && tex_sum < p.texture_threshold {
-                continue;
-            }
-            if !res.unique {
+            if !ok {
                 continue;
             }
             let d = g.max_d - i32::from(res.k);

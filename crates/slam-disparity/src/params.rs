@@ -83,7 +83,7 @@ impl Default for MatcherParams {
             num_disparities: 64,
             prefilter: Prefilter::XSobel { cap: 31 },
             texture_threshold: 10,
-            uniqueness_ratio: 15,
+            uniqueness_ratio: 12,
             lr_check_px: Some(1.0),
             speckle: Some(SpeckleFilter { max_size: 100, max_diff_px: 2.0 }),
             subpixel: Subpixel::Equiangular,

@@ -19,17 +19,17 @@ fn score(name: &str, left: &str, gt: &str, scale: f32, num_disparities: u32) -> 
 #[test]
 fn tsukuba_accuracy() {
     let Some(m) = score("tsukuba", "left.ppm", "disp_left.pgm", 16.0, 16) else { return };
-    assert!(m.bad_2 < 3.5 && m.density > 85.0 && m.bad_2_all < 17.0, "{m:?}");
+    assert!(m.bad_2 < 3.45 && m.density > 87.5 && m.bad_2_all < 15.2, "{m:?}");
 }
 
 #[test]
 fn cones_accuracy() {
     let Some(m) = score("cones", "left.png", "disp_left.png", 4.0, 64) else { return };
-    assert!(m.bad_2 < 3.3 && m.density > 71.0 && m.bad_2_all < 31.0, "{m:?}");
+    assert!(m.bad_2 < 3.3 && m.density > 72.8 && m.bad_2_all < 29.4, "{m:?}");
 }
 
 #[test]
 fn teddy_accuracy() {
     let Some(m) = score("teddy", "left.png", "disp_left.png", 4.0, 64) else { return };
-    assert!(m.bad_2 < 6.2 && m.density > 66.0 && m.bad_2_all < 37.5, "{m:?}");
+    assert!(m.bad_2 < 6.15 && m.density > 68.5 && m.bad_2_all < 35.5, "{m:?}");
 }
