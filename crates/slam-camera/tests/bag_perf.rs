@@ -33,7 +33,9 @@ fn time_per_frame(path: &Path, rounds: usize) -> (f64, f64, usize) {
 fn kitti_sized_mono8_pairs_decode_in_under_a_millisecond() {
     let bag = require_data!("mcap/kitti_straight_5_stereo.mcap");
     let (median, min, n) = time_per_frame(&bag, 40);
-    println!("rosbags KITTI bag (uncompressed chunks), {n} frames 1226x370 mono8: median {median:.3} ms/pair, min {min:.3}");
+    println!(
+        "rosbags KITTI bag (uncompressed chunks), {n} frames 1226x370 mono8: median {median:.3} ms/pair, min {min:.3}"
+    );
     let kitti = open_kitti(&require_data!("kitti/straight_51")).unwrap().truncate(0, 10);
     let rig = *kitti.rig();
     let frames: Vec<_> = kitti.map(|f| f.unwrap()).collect();
