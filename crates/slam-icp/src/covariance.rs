@@ -4,7 +4,7 @@
 //! kd-tree anyway: reusing it for the k-NN queries saves a second tree build.
 
 use crate::kdtree::KdTree3;
-use nalgebra::{Matrix3, Point3, SymmetricEigen, Vector3};
+use nalgebra::{Matrix3, Point3, Vector3};
 use rayon::prelude::*;
 
 /// Eigenvalue given to the normal direction of a regularised covariance (the two tangent
@@ -44,16 +44,13 @@ fn covariance_of(points: &[Point3<f32>], indices: &[u32]) -> Matrix3<f32> {
     cov.cast::<f32>()
 }
 
-/// Regularised covariance `V diag(1, 1, eps) V^T` and unit normal (eigenvector of the
-/// smallest eigenvalue) of a raw covariance.
+/// Regularised covariance `V diag(1, 1, eps) V^T = I - (1 - eps) n n^T` and unit normal `n`
+/// (eigenvector of the smallest eigenvalue, closed form) of a raw covariance.
 pub fn regularise(cov: &Matrix3<f32>) -> (Matrix3<f32>, Vector3<f32>) {
-    let eig = SymmetricEigen::new(cov.cast::<f64>());
-    let mut order = [0usize, 1, 2];
-    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
-    let v = &eig.eigenvectors;
-    let n = v.column(order[0]).into_owned();
-    let t1 = v.column(order[1]).into_owned();
-    let t2 = v.column(order[2]).into_owned();
-    let c = n * n.transpose() * GICP_EPSILON as f64 + t1 * t1.transpose() + t2 * t2.transpose();
-    (c.cast::<f32>(), n.cast::<f32>())
+    let c = cov.cast::<f64>();
+    let lambda = slam_cloud::eigen3::symmetric_eigenvalues(&c);
+    let n = slam_cloud::eigen3::symmetric_eigenvector(&c, lambda[0]);
+    let n = if n.iter().all(|v| v.is_finite()) && n.norm() > 0.5 { n.normalize() } else { Vector3::z() };
+    let reg = Matrix3::identity() - n * n.transpose() * (1.0 - GICP_EPSILON as f64);
+    (reg.cast::<f32>(), n.cast::<f32>())
 }

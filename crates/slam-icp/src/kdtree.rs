@@ -5,6 +5,9 @@ use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::Point3;
 use std::num::NonZero;
 
+/// Reusable query scratch of [`KdTree3`].
+pub type Scratch = kiddo::QueryScratch<kiddo::Eytzinger, f32, 3>;
+
 /// Immutable kd-tree over `f32` 3-D points; items are indices into the input slice.
 pub struct KdTree3 {
     tree: ImmutableKdTree<f32, 3>,
@@ -43,6 +46,18 @@ impl KdTree3 {
     pub fn nearest(&self, query: &[f32; 3]) -> (u32, f32) {
         let r = self.tree.query(query).nearest_one::<SquaredEuclidean<f32>>().execute();
         (r.item, r.distance)
+    }
+
+    /// Exact nearest neighbour with caller-owned scratch (see [`KdTree3::scratch`]).
+    #[inline]
+    pub fn nearest_with(&self, query: &[f32; 3], scratch: &mut Scratch) -> (u32, f32) {
+        let r = self.tree.query(query).nearest_one::<SquaredEuclidean<f32>>().with_scratch(scratch).execute();
+        (r.item, r.distance)
+    }
+
+    /// Reusable query scratch (one per thread or chunk).
+    pub fn scratch(&self) -> Scratch {
+        self.tree.create_scratch::<SquaredEuclidean<f32>>()
     }
 
     /// Approximate nearest neighbour (searches the query's own leaf only): faster, and

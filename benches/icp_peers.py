@@ -1,0 +1,146 @@
+#!/usr/bin/env python3
+"""Registration speed and accuracy of slam-icp against peer libraries on the same files.
+
+Runs (1 and 2 threads) the peers' whole registration call (downsampling, normals or
+covariances, kd-tree, ICP) and ours (crates/slam-icp/examples/register_bench.rs, built in
+release mode), then prints one table, and a convergence-basin table on the bunny pair.
+Usage: python3 benches/icp_peers.py [--data DIR] [--repeat 5] [--basin 100]
+"""
+import argparse, json, os, subprocess, sys, tempfile, time
+
+def ensure(pkg, mod):
+    try:
+        __import__(mod)
+    except ImportError:
+        subprocess.check_call([sys.executable, "-m", "pip", "install", "-q", pkg])
+
+for pkg, mod in [("small_gicp", "small_gicp"), ("open3d", "open3d"), ("kiss-icp", "kiss_icp")]:
+    ensure(pkg, mod)
+
+import numpy as np
+import open3d as o3d
+import small_gicp
+from scipy.spatial.transform import Rotation  # pulled in by open3d's dependencies
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+def rot_trans_error(t_est, t_ref):
+    d = np.linalg.inv(t_ref) @ t_est
+    angle = np.degrees(np.arccos(np.clip((np.trace(d[:3, :3]) - 1) / 2, -1, 1)))
+    return angle, np.linalg.norm(d[:3, 3])
+
+def median_ms(fn, repeat):
+    times, out = [], None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append((time.perf_counter() - t0) * 1e3)
+    return sorted(times)[len(times) // 2], out
+
+def load(path):
+    return np.asarray(o3d.io.read_point_cloud(path).points, dtype=np.float64)
+
+def run_ours(src, tgt, voxel, method, threads, repeat, max_corr, init, approx=False, inits_file=None):
+    exe = os.path.join(ROOT, "target", "release", "examples", "register_bench")
+    cmd = [exe, src, tgt, "--voxel", str(voxel), "--method", method, "--threads", str(threads),
+           "--repeat", str(repeat), "--max-corr", str(max_corr)]
+    if inits_file:
+        cmd += ["--inits", inits_file]
+    else:
+        cmd += ["--init", ",".join(f"{v:.17g}" for v in init.reshape(-1))]
+    if approx:
+        cmd.append("--approx")
+    out = json.loads(subprocess.check_output(cmd))
+    return out["ms"], [np.array(t).reshape(4, 4) for t in out["transforms"]]
+
+def small_gicp_align(src_pts, tgt_pts, voxel, kind, threads, max_corr, init):
+    return small_gicp.align(tgt_pts, src_pts, init_T_target_source=init, registration_type=kind,
+                            downsampling_resolution=voxel, max_correspondence_distance=max_corr,
+                            num_threads=threads).T_target_source
+
+def open3d_align(src_pts, tgt_pts, voxel, kind, max_corr, init):
+    s = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(src_pts)).voxel_down_sample(voxel)
+    t = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(tgt_pts)).voxel_down_sample(voxel)
+    crit = o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=20)
+    if kind == "plane":
+        t.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(10))
+        est = o3d.pipelines.registration.TransformationEstimationPointToPlane()
+    else:
+        est = o3d.pipelines.registration.TransformationEstimationPointToPoint()
+    return o3d.pipelines.registration.registration_icp(s, t, max_corr, init, est, crit).transformation
+
+def bunny_reference():
+    # p000 = R(q)^T p045 + t  (data README)
+    q = [0.00548449, -0.294635, -0.0038555, 0.955586]
+    t = np.eye(4)
+    t[:3, :3] = Rotation.from_quat(q).as_matrix().T
+    t[:3, 3] = [-0.0520211, -0.000383981, -0.0109223]
+    return t
+
+def offset(rng, max_deg, max_m):
+    axis = rng.normal(size=3); axis /= np.linalg.norm(axis)
+    d = rng.normal(size=3); d /= np.linalg.norm(d)
+    t = np.eye(4)
+    t[:3, :3] = Rotation.from_rotvec(axis * np.radians(rng.uniform(0, max_deg))).as_matrix()
+    t[:3, 3] = d * rng.uniform(0, max_m)
+    return t
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--data", default=os.environ.get("SLAM_DATA", os.path.join(ROOT, "..", "shared", "data")))
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--basin", type=int, default=100)
+    args = ap.parse_args()
+    subprocess.check_call(["cargo", "build", "--release", "-q", "-p", "slam-icp", "--example", "register_bench"], cwd=ROOT)
+    vel = os.path.join(args.data, "clouds", "velodyne_pair")
+    bun = os.path.join(args.data, "clouds", "bunny")
+    vel_ref = np.loadtxt(os.path.join(vel, "T_target_source.txt"))
+    bun_ref = bunny_reference()
+    bun_init = bun_ref @ offset(np.random.default_rng(1), 10.0, 0.01)
+    cases = [("velodyne", vel, 0.25, 1.0, np.eye(4), vel_ref), ("velodyne", vel, 0.1, 1.0, np.eye(4), vel_ref),
+             ("bunny", bun, 0.002, 0.01, bun_init, bun_ref)]
+    rows = []
+    for name, folder, voxel, max_corr, init, ref in cases:
+        src, tgt = (os.path.join(folder, f) for f in (("source.ply", "target.ply") if name == "velodyne" else ("bun045.ply", "bun000.ply")))
+        sp, tp = load(src), load(tgt)
+        for method, sg_kind, o3d_kind in [("p2p_svd", "ICP", "p2p"), ("p2p_gn", "ICP", None), ("plane", "PLANE_ICP", "plane"), ("gicp", "GICP", None)]:
+            for threads in (1, 2):
+                base, t = median_ms(lambda: small_gicp_align(sp, tp, voxel, sg_kind, threads, max_corr, init), args.repeat)
+                rows.append((name, voxel, method, "small_gicp", threads, base, 1.0, *rot_trans_error(t, ref)))
+                if o3d_kind and threads == 1:
+                    ms, t = median_ms(lambda: open3d_align(sp, tp, voxel, o3d_kind, max_corr, init), args.repeat)
+                    rows.append((name, voxel, method, "open3d", 1, ms, ms / base, *rot_trans_error(t, ref)))
+                for approx in (False, True):
+                    ms, ts = run_ours(src, tgt, voxel, method, threads, args.repeat, max_corr, init, approx)
+                    rows.append((name, voxel, method, "ours-approx" if approx else "ours", threads, ms, ms / base, *rot_trans_error(ts[0], ref)))
+    print("| dataset | voxel m | method | library | threads | ms | ratio vs small_gicp | rot err deg | trans err m |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r[0]} | {r[1]} | {r[2]} | {r[3]} | {r[4]} | {r[5]:.1f} | {r[6]:.2f} | {r[7]:.4f} | {r[8]:.4f} |")
+
+    # Convergence basin on the bunny: offsets up to 30 deg / 5 cm from the reference.
+    rng = np.random.default_rng(42)
+    inits = [bun_ref @ offset(rng, 30.0, 0.05) for _ in range(args.basin)]
+    src, tgt = os.path.join(bun, "bun045.ply"), os.path.join(bun, "bun000.ply")
+    sp, tp = load(src), load(tgt)
+    ok = lambda t: (lambda e: e[0] < 1.0 and e[1] < 0.005)(rot_trans_error(t, bun_ref))
+    basin_corr = 0.02
+    with tempfile.NamedTemporaryFile("w", suffix=".txt", delete=False) as f:
+        for t in inits:
+            f.write(" ".join(f"{v:.17g}" for v in t.reshape(-1)) + "\n")
+        inits_file = f.name
+    print(f"\nBasin (bunny, voxel 0.002 m, max corr {basin_corr} m, {args.basin} offsets <= 30 deg / 5 cm, success: < 1 deg and 5 mm)")
+    print("| library | method | success rate |")
+    print("|---|---|---|")
+    for method in ("gicp", "plane", "p2p_svd"):
+        _, ts = run_ours(src, tgt, 0.002, method, 2, 1, basin_corr, None, inits_file=inits_file)
+        print(f"| ours | {method} | {sum(map(ok, ts)) / len(ts):.2f} |")
+    sg = [small_gicp_align(sp, tp, 0.002, "GICP", 2, basin_corr, t) for t in inits]
+    print(f"| small_gicp | GICP | {sum(map(ok, sg)) / len(sg):.2f} |")
+    for kind in ("p2p", "plane"):
+        o = [open3d_align(sp, tp, 0.002, kind, basin_corr, t) for t in inits]
+        print(f"| open3d | {kind} | {sum(map(ok, o)) / len(o):.2f} |")
+    os.unlink(inits_file)
+
+if __name__ == "__main__":
+    main()
