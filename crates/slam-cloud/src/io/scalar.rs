@@ -2,7 +2,6 @@
 
 /// A fixed-size numeric type as PLY and PCD headers name it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[allow(dead_code)] // I64, U64 and read_bits32 serve the PCD reader.
 pub(crate) enum Scalar {
     I8,
     U8,
@@ -57,7 +56,6 @@ impl Scalar {
 
     /// Decodes one value as raw 32-bit pattern (for packed `rgb` fields); `None` unless 4 bytes.
     #[inline]
-    #[allow(dead_code)]
     pub(crate) fn read_bits32(self, b: &[u8], big_endian: bool) -> Option<u32> {
         if self.size() != 4 {
             return None;
