@@ -369,7 +369,14 @@ impl Band<'_> {
     }
 
     /// Validation and refinement of one row of winners.
-    fn finish_row(&self, s: &mut BandScratch, wta: &[WtaResult], d_row: &mut [f32], c_row: &mut [u32], r_row: &mut [f32]) {
+    fn finish_row(
+        &self,
+        s: &mut BandScratch,
+        wta: &[WtaResult],
+        d_row: &mut [f32],
+        c_row: &mut [u32],
+        r_row: &mut [f32],
+    ) {
         let g = self.geo;
         let p = self.params;
         let m = 2 * g.radius + 1;

@@ -37,7 +37,11 @@ pub fn write_disparity_pfm(path: &Path, disparity: &DisparityImage) -> Result<()
 /// Tsukuba, 4 for Cones/Teddy). A stored 0 means "unknown" and becomes NaN.
 pub fn load_scaled_disparity(path: &Path, scale: f32) -> Result<Vec<f32>> {
     if !(scale.is_finite() && scale > 0.0) {
-        return Err(Error::InvalidParameter { name: "scale", value: scale.to_string(), expected: "a finite value > 0" });
+        return Err(Error::InvalidParameter {
+            name: "scale",
+            value: scale.to_string(),
+            expected: "a finite value > 0",
+        });
     }
     let img = image::open(path).map_err(|e| Error::File { path: path.to_path_buf(), message: e.to_string() })?;
     let convert = |v: f32| if v == 0.0 { f32::NAN } else { v / scale };
@@ -71,7 +75,10 @@ mod tests {
         assert!(gt[0].is_nan());
         assert_eq!(&gt[1..], &[10.0, 63.75]);
         let png16 = dir.path().join("gt16.png");
-        image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(2, 1, vec![0u16, 1000]).unwrap().save(&png16).unwrap();
+        image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(2, 1, vec![0u16, 1000])
+            .unwrap()
+            .save(&png16)
+            .unwrap();
         let gt16 = load_scaled_disparity(&png16, 16.0).unwrap();
         assert!(gt16[0].is_nan());
         assert_eq!(gt16[1], 62.5);

@@ -115,7 +115,7 @@ impl MatcherParams {
     /// Checks every field; the matcher calls this before use.
     pub fn validate(&self) -> Result<()> {
         let bad = |name, value: String, expected| Err(Error::InvalidParameter { name, value, expected });
-        if self.window_size < 3 || self.window_size > 31 || self.window_size % 2 == 0 {
+        if self.window_size < 3 || self.window_size > 31 || self.window_size.is_multiple_of(2) {
             return bad("window_size", self.window_size.to_string(), "an odd number in 3..=31");
         }
         if self.num_disparities == 0 || self.num_disparities > 4096 {

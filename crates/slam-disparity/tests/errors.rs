@@ -1,4 +1,5 @@
 //! Bad input gives typed errors, never a panic.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic on broken fixtures
 
 use image::GrayImage;
 use slam_disparity::{Error, GrayView, Matcher, MatcherParams, Prefilter, SpeckleFilter};

@@ -1,10 +1,17 @@
 //! Accuracy regression bounds on the shared Middlebury pairs (thresholds a little below measured values).
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic on broken fixtures
 
 mod common;
 
 use slam_disparity::{Matcher, MatcherParams, evaluate, load_scaled_disparity};
 
-fn score(name: &str, left: &str, gt: &str, scale: f32, num_disparities: u32) -> Option<slam_disparity::DisparityMetrics> {
+fn score(
+    name: &str,
+    left: &str,
+    gt: &str,
+    scale: f32,
+    num_disparities: u32,
+) -> Option<slam_disparity::DisparityMetrics> {
     let dir = common::data_dir()?.join("middlebury").join(name);
     let l = slam_camera::image_io::load_frame_image(&dir.join(left)).unwrap();
     let r = slam_camera::image_io::load_frame_image(&dir.join(left.replace("left", "right"))).unwrap();

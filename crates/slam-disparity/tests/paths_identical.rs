@@ -1,4 +1,5 @@
 //! Every SIMD path gives bit-identical results to the scalar reference, and bands do not change results.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic on broken fixtures
 
 mod common;
 

@@ -1,4 +1,5 @@
 //! Recovery of known disparities on synthetic pairs.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic on broken fixtures
 
 mod common;
 
@@ -42,7 +43,12 @@ impl Texture {
         Self(
             (0..24)
                 .map(|_| {
-                    (rng.random_range(0.15..1.3), rng.random_range(-0.8..0.8), rng.random_range(0.0..6.3), rng.random_range(4.0..10.0))
+                    (
+                        rng.random_range(0.15..1.3),
+                        rng.random_range(-0.8..0.8),
+                        rng.random_range(0.0..6.3),
+                        rng.random_range(4.0..10.0),
+                    )
                 })
                 .collect(),
         )
@@ -82,7 +88,8 @@ fn slanted_plane_subpixel_error_is_small() {
         assert!(n > 10_000, "{mode:?}: only {n} valid pixels");
         assert!(mean < limit, "{mode:?}: mean error {mean} px");
         // Integer disparities alone are off by ~0.25 px on average: refinement must beat that clearly.
-        let int = Matcher::new(MatcherParams { subpixel: Subpixel::None, ..params }).unwrap().compute(&left, &right).unwrap();
+        let int =
+            Matcher::new(MatcherParams { subpixel: Subpixel::None, ..params }).unwrap().compute(&left, &right).unwrap();
         let int_err: f64 = (0..h)
             .flat_map(|y| (0..w).map(move |x| (x, y)))
             .filter_map(|(x, y)| int.get(x, y).map(|d| f64::from((d - gt(x as f32, y as f32)).abs())))

@@ -5,11 +5,11 @@
 //! Every path (scalar, SSE2, AVX2, NEON) returns bit-identical [`WtaResult`]s; the scalar path is the
 //! reference the tests compare the others with.
 
+#[cfg(target_arch = "aarch64")]
+mod neon;
 mod scalar;
 #[cfg(target_arch = "x86_64")]
 mod x86;
-#[cfg(target_arch = "aarch64")]
-mod neon;
 
 /// Lanes per SIMD group: the disparity count is padded to a multiple of this.
 pub const LANES: usize = 16;
@@ -149,7 +149,7 @@ pub fn update_colsums(
     sub: Option<(&[u8], &[u8])>,
 ) {
     let n = l_add.len();
-    let shapes_ok = dp % LANES == 0
+    let shapes_ok = dp.is_multiple_of(LANES)
         && colsum.len() >= n * dp
         && r_add.len() + 1 >= n + dp
         && sub.is_none_or(|(l, r)| l.len() >= n && r.len() + 1 >= n + dp);
@@ -190,7 +190,7 @@ pub fn row_wta(
     out: &mut [WtaResult],
 ) {
     let n = out.len();
-    let ok = shape.dp % LANES == 0
+    let ok = shape.dp.is_multiple_of(LANES)
         && shape.d_count >= 1
         && shape.d_count <= shape.dp
         && colsum.len() >= (n + 2 * shape.radius) * shape.dp;
@@ -261,7 +261,11 @@ mod tests {
         for ratio in [0u32, 1, 5, 15, 33, 50, 77, 99] {
             let shape = RowShape::new(64, 4, ratio);
             for best in (0..300_000u32).step_by(7).chain([1, 2, 3, 335_544, 335_545, 1 << 30]) {
-                assert_eq!(shape.uniqueness_threshold(best), uniqueness_threshold(best, ratio), "ratio {ratio} best {best}");
+                assert_eq!(
+                    shape.uniqueness_threshold(best),
+                    uniqueness_threshold(best, ratio),
+                    "ratio {ratio} best {best}"
+                );
             }
         }
     }

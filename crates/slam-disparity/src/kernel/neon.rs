@@ -8,7 +8,13 @@ use super::{LANES, RowShape, WtaResult, finish_u16};
 /// NEON must be available; `colsum` holds `l_add.len() * dp` lanes, `r_add` (and `sub`'s right row) at least
 /// `l_add.len() + dp - 1` bytes, `sub`'s left row at least `l_add.len()`, `dp` a multiple of 16.
 #[target_feature(enable = "neon")]
-pub unsafe fn update_colsums_neon(colsum: &mut [u16], dp: usize, l_add: &[u8], r_add: &[u8], sub: Option<(&[u8], &[u8])>) {
+pub unsafe fn update_colsums_neon(
+    colsum: &mut [u16],
+    dp: usize,
+    l_add: &[u8],
+    r_add: &[u8],
+    sub: Option<(&[u8], &[u8])>,
+) {
     let cs = colsum.as_mut_ptr();
     for (i, &la) in l_add.iter().enumerate() {
         // SAFETY: column i has dp lanes inside colsum, r_add has i + dp bytes (caller contract).
@@ -56,7 +62,8 @@ pub unsafe fn row_wta_neon(shape: RowShape, colsum: &[u16], sums: &mut [u16], ou
                 let leave = cs.add((i - 1) * dp);
                 for v in 0..vecs {
                     let p = sp.add(v * 8);
-                    let s = vsubq_u16(vaddq_u16(vld1q_u16(p), vld1q_u16(enter.add(v * 8))), vld1q_u16(leave.add(v * 8)));
+                    let s =
+                        vsubq_u16(vaddq_u16(vld1q_u16(p), vld1q_u16(enter.add(v * 8))), vld1q_u16(leave.add(v * 8)));
                     vst1q_u16(p, s);
                 }
             }

@@ -15,7 +15,13 @@ fn absdiff_u8(a: __m128i) -> impl Fn(__m128i) -> __m128i {
 /// AVX2 must be available; `colsum` holds `l_add.len() * dp` lanes, `r_add` (and `sub`'s right row) at least
 /// `l_add.len() + dp - 1` bytes, `sub`'s left row at least `l_add.len()`, `dp` a multiple of 16.
 #[target_feature(enable = "avx2")]
-pub unsafe fn update_colsums_avx2(colsum: &mut [u16], dp: usize, l_add: &[u8], r_add: &[u8], sub: Option<(&[u8], &[u8])>) {
+pub unsafe fn update_colsums_avx2(
+    colsum: &mut [u16],
+    dp: usize,
+    l_add: &[u8],
+    r_add: &[u8],
+    sub: Option<(&[u8], &[u8])>,
+) {
     let cs = colsum.as_mut_ptr();
     for (i, &la) in l_add.iter().enumerate() {
         let lav = _mm_set1_epi8(la as i8);
@@ -52,7 +58,13 @@ pub unsafe fn update_colsums_avx2(colsum: &mut [u16], dp: usize, l_add: &[u8], r
 /// # Safety
 /// SSE2 must be available; same slice contract as [`update_colsums_avx2`].
 #[target_feature(enable = "sse2")]
-pub unsafe fn update_colsums_sse2(colsum: &mut [u16], dp: usize, l_add: &[u8], r_add: &[u8], sub: Option<(&[u8], &[u8])>) {
+pub unsafe fn update_colsums_sse2(
+    colsum: &mut [u16],
+    dp: usize,
+    l_add: &[u8],
+    r_add: &[u8],
+    sub: Option<(&[u8], &[u8])>,
+) {
     let cs = colsum.as_mut_ptr();
     let zero = _mm_setzero_si128();
     for (i, &la) in l_add.iter().enumerate() {
@@ -61,7 +73,8 @@ pub unsafe fn update_colsums_sse2(colsum: &mut [u16], dp: usize, l_add: &[u8], r
         unsafe {
             let c0 = cs.add(i * dp);
             let ra = r_add.as_ptr().add(i);
-            let sub_rows = sub.map(|(ls, rs)| (absdiff_u8(_mm_set1_epi8(*ls.get_unchecked(i) as i8)), rs.as_ptr().add(i)));
+            let sub_rows =
+                sub.map(|(ls, rs)| (absdiff_u8(_mm_set1_epi8(*ls.get_unchecked(i) as i8)), rs.as_ptr().add(i)));
             for g in (0..dp).step_by(LANES) {
                 let a = ad(_mm_loadu_si128(ra.add(g) as *const __m128i));
                 let plo = c0.add(g) as *mut __m128i;
