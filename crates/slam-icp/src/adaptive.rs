@@ -46,11 +46,7 @@ impl AdaptiveThreshold {
 
     /// Current deviation estimate `sigma`, metres (the initial threshold until samples exist).
     pub fn sigma_m(&self) -> f64 {
-        if self.samples == 0 {
-            self.initial_threshold_m
-        } else {
-            (self.sum_squared_m2 / self.samples as f64).sqrt()
-        }
+        if self.samples == 0 { self.initial_threshold_m } else { (self.sum_squared_m2 / self.samples as f64).sqrt() }
     }
 
     /// The maximum correspondence distance to use for the next registration: `3 sigma`.

@@ -130,7 +130,12 @@ fn validate(settings: &RegistrationSettings) -> Result<()> {
     Ok(())
 }
 
-fn require<'a, T>(v: &'a Option<Vec<T>>, what: &'static str, attribute: &'static str, by: &'static str) -> Result<&'a [T]> {
+fn require<'a, T>(
+    v: &'a Option<Vec<T>>,
+    what: &'static str,
+    attribute: &'static str,
+    by: &'static str,
+) -> Result<&'a [T]> {
     v.as_deref().ok_or(Error::MissingAttribute { what, attribute, needed_by: by })
 }
 

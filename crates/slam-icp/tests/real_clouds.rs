@@ -1,4 +1,5 @@
 //! Real scans: the Stanford bunny pair (ground truth) and a Velodyne pair (reference).
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly
 
 mod common;
 
@@ -50,7 +51,8 @@ fn velodyne_pair_matches_reference() {
         eprintln!("velodyne {}: {:.4} deg {:.4} m, {} it", method.name(), rot.to_degrees(), trans, reg.iterations);
         // Point-to-point on sparse LiDAR rings is biased (rings do not coincide between scans);
         // the plane-based methods must meet the 0.5 deg / 2 cm target, point-to-point 1 deg / 5 cm.
-        let (max_deg, max_m) = if matches!(method, Method::Gicp | Method::PointToPlane) { (0.5, 0.02) } else { (1.0, 0.05) };
+        let (max_deg, max_m) =
+            if matches!(method, Method::Gicp | Method::PointToPlane) { (0.5, 0.02) } else { (1.0, 0.05) };
         assert!(rot.to_degrees() < max_deg && trans < max_m, "{method:?}: {rot} rad {trans} m");
         assert!(reg.is_reliable(), "{method:?}: {reg:?}");
     }

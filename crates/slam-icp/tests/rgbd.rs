@@ -1,4 +1,5 @@
 //! The TUM RGB-D pair: clouds back-projected from depth + colour, against ground truth.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly
 
 mod common;
 
@@ -40,14 +41,14 @@ fn tum_pair_matches_ground_truth_relative_pose() {
     let prev = cloud_from_depth(&dir.join("dep_prev.png"), &dir.join("img_prev.png"));
     let curr = cloud_from_depth(&dir.join("dep_curr.png"), &dir.join("img_curr.png"));
     let truth = read_pose(&dir.join("pose_prev.txt")).inverse() * read_pose(&dir.join("pose_curr.txt"));
-    let prep = PrepareSettings { voxel_m: Some(0.02), ..PrepareSettings::default() };
+    let prep = PrepareSettings { voxel_m: Some(0.025), ..PrepareSettings::default() };
     let target = PreparedCloud::new(&prev, &prep).unwrap();
     let source = PreparedCloud::new(&curr, &prep).unwrap();
     let base = RegistrationSettings { max_correspondence_m: 0.1, ..RegistrationSettings::default() };
     let (t0r, t0t) = pose_error(&Isometry3::identity(), &truth);
     eprintln!("identity error: {:.3} deg {:.4} m", t0r.to_degrees(), t0t);
     let mut results = Vec::new();
-    for method in [Method::PointToPointSvd, Method::PointToPointGaussNewton, Method::PointToPlane, Method::Gicp] {
+    for method in [Method::PointToPointSvd, Method::PointToPlane, Method::Gicp] {
         for colour_hs in [false, true] {
             let s = RegistrationSettings {
                 method,

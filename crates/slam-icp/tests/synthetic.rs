@@ -1,4 +1,5 @@
 //! Known-transform recovery, degeneracy and determinism on generated scenes.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly
 
 mod common;
 
@@ -8,7 +9,8 @@ use slam_icp::{
     Method, PrepareSettings, PreparedCloud, RegistrationSettings, Rejection, RobustKernel, register, register_clouds,
 };
 
-const METHODS: [Method; 4] = [Method::PointToPointSvd, Method::PointToPointGaussNewton, Method::PointToPlane, Method::Gicp];
+const METHODS: [Method; 4] =
+    [Method::PointToPointSvd, Method::PointToPointGaussNewton, Method::PointToPlane, Method::Gicp];
 
 fn fine_settings(method: Method) -> RegistrationSettings {
     RegistrationSettings {
@@ -75,12 +77,18 @@ fn robust_kernels_and_rejections_still_recover_the_transform() {
         assert!(rot < 1e-4 && trans < 1e-4, "{rejection:?}: {rot} rad {trans} m");
     }
     // The original method: SVD + HSI colour rejection, every 2nd point.
-    let reg = register_clouds(&source_cloud, &target_cloud, &Isometry3::identity(), &prep, &RegistrationSettings {
-        rotation_eps_rad: 1e-9,
-        translation_eps_m: 1e-9,
-        max_iterations: 200,
-        ..RegistrationSettings::original(2)
-    })
+    let reg = register_clouds(
+        &source_cloud,
+        &target_cloud,
+        &Isometry3::identity(),
+        &prep,
+        &RegistrationSettings {
+            rotation_eps_rad: 1e-9,
+            translation_eps_m: 1e-9,
+            max_iterations: 200,
+            ..RegistrationSettings::original(2)
+        },
+    )
     .unwrap();
     let (rot, trans) = pose_error(&reg.T_target_source, &truth);
     assert!(rot < 1e-4 && trans < 1e-4, "original: {rot} rad {trans} m");
@@ -107,9 +115,14 @@ fn a_plane_and_a_corridor_are_reported_degenerate() {
     }
     // And the bumpy surface is not.
     let cloud = bumpy_surface(40, 5);
-    let reg =
-        register_clouds(&cloud, &cloud, &Isometry3::identity(), &PrepareSettings::default(), &fine_settings(Method::Gicp))
-            .unwrap();
+    let reg = register_clouds(
+        &cloud,
+        &cloud,
+        &Isometry3::identity(),
+        &PrepareSettings::default(),
+        &fine_settings(Method::Gicp),
+    )
+    .unwrap();
     assert!(!reg.degenerate, "ratio {}", reg.condition_ratio);
 }
 

@@ -1,4 +1,5 @@
 //! The closed-form solver, the HSI table, the kd-tree and input validation.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly
 
 mod common;
 
@@ -60,8 +61,10 @@ fn svd_solver_matches_brute_force_and_guards_reflections() {
         assert!(ours <= brute + 1e-9, "config {config}: cost {ours} > brute force {brute}");
     }
     // A planar configuration whose unguarded solution is a reflection: mirrored points.
-    let source: Vec<Point3<f64>> =
-        [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, -2.0, 0.0]].iter().map(|a| Point3::from(*a)).collect();
+    let source: Vec<Point3<f64>> = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, -2.0, 0.0]]
+        .iter()
+        .map(|a| Point3::from(*a))
+        .collect();
     let target: Vec<Point3<f64>> = source.iter().map(|p| Point3::new(-p.x, p.y, p.z)).collect();
     let t = align_pairs(&target, &source).unwrap();
     let det = t.rotation.to_rotation_matrix().matrix().determinant();
@@ -82,8 +85,16 @@ fn hsi_table_matches_the_textbook_formula() {
     let mut rng = ChaCha8Rng::seed_from_u64(6);
     for k in 0..200_000 {
         let rgb: [u8; 3] = if k < 8 {
-            [[0, 0, 0], [255, 255, 255], [255, 0, 0], [0, 255, 0], [0, 0, 255], [128, 128, 128], [255, 255, 0], [0, 255, 255]]
-                [k]
+            [
+                [0, 0, 0],
+                [255, 255, 255],
+                [255, 0, 0],
+                [0, 255, 0],
+                [0, 0, 255],
+                [128, 128, 128],
+                [255, 255, 0],
+                [0, 255, 255],
+            ][k]
         } else {
             [rng.random(), rng.random(), rng.random()]
         };
@@ -157,16 +168,17 @@ fn bad_input_gives_typed_errors() {
     some_nan.positions[3] = Point3::new(0.0, f32::INFINITY, 0.0);
     assert_eq!(PreparedCloud::new(&some_nan, &prep).unwrap().len(), 99);
     // GICP without covariances, colour rejection without colours, bad settings.
-    let bare = PreparedCloud::new(&bumpy_surface(10, 1), &PrepareSettings {
-        covariances: false,
-        normals: false,
-        colour: false,
-        ..prep.clone()
-    })
+    let bare = PreparedCloud::new(
+        &bumpy_surface(10, 1),
+        &PrepareSettings { covariances: false, normals: false, colour: false, ..prep.clone() },
+    )
     .unwrap();
     let id = Isometry3::identity();
     let gicp = RegistrationSettings::default().with_method(Method::Gicp);
-    assert!(matches!(register(&bare, &bare, &id, &gicp), Err(Error::MissingAttribute { attribute: "covariances", .. })));
+    assert!(matches!(
+        register(&bare, &bare, &id, &gicp),
+        Err(Error::MissingAttribute { attribute: "covariances", .. })
+    ));
     let plane = RegistrationSettings::default().with_method(Method::PointToPlane);
     assert!(matches!(register(&bare, &bare, &id, &plane), Err(Error::MissingAttribute { attribute: "normals", .. })));
     let original = RegistrationSettings::original(1);
