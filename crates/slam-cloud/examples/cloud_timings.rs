@@ -77,6 +77,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             cloud.len()
         ));
     }
-    println!("{{\"threads\":{},\"results\":[{}]}}", rayon::current_num_threads(), rows.join(","));
+    let rig = slam_camera::StereoRig::new(500.0, 500.0, 319.5, 239.5, 0.12, 640, 480)?;
+    let data = (0..640 * 480).map(|i| if i % 10 == 0 { f32::NAN } else { 5.0 + (i % 551) as f32 * 0.1 }).collect();
+    let disparity = slam_disparity::DisparityImage { width: 640, height: 480, data_px: data };
+    let mut disp_points = 0;
+    let disparity_ms = median_ms(repeats, || {
+        disp_points = slam_cloud::from_disparity(&disparity, &rig, None, &Default::default()).map_or(0, |c| c.len());
+    });
+    println!(
+        "{{\"threads\":{},\"disparity_640x480_ms\":{disparity_ms:.4},\"disparity_points\":{disp_points},\"results\":[{}]}}",
+        rayon::current_num_threads(),
+        rows.join(",")
+    );
     Ok(())
 }
