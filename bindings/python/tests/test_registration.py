@@ -63,8 +63,8 @@ def test_equals_cli(scene_pair, cli, method):
 def test_bunny_equals_cli_and_ground_truth(cli):
     folder = require_data("clouds", "bunny")
     src, tgt = folder / "bun045.ply", folder / "bun000.ply"
-    out = cli.json("register", src, tgt, "--method", "gicp", "--voxel", "0.25")
-    reg = slam_rs.register(slam_rs.PointCloud.read(src), slam_rs.PointCloud.read(tgt), method="gicp", voxel=0.25)
+    out = cli.json("register", src, tgt, "--method", "gicp", "--voxel", "0.005")
+    reg = slam_rs.register(slam_rs.PointCloud.read(src), slam_rs.PointCloud.read(tgt), method="gicp", voxel=0.005)
     np.testing.assert_allclose(reg.transform, np.array(out["T_target_source"]), rtol=0, atol=1e-9)
     # A voxel suited to the bunny's size recovers the dataset's alignment (README: p000 = R(q)^T p045 + t).
     q = np.array([0.00548449, -0.294635, -0.0038555, 0.955586])
