@@ -1,4 +1,5 @@
 //! Criterion benchmarks: disparity -> cloud at 640x480, voxel grid on 100k points, normals on 50k.
+#![allow(missing_docs)] // criterion_group! generates an undocumented function
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::Point3;
