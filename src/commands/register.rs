@@ -88,7 +88,9 @@ pub fn read_transform(path: &std::path::Path) -> anyhow::Result<Isometry3<f64>> 
     if (r.determinant() - 1.0).abs() > 1e-3 {
         bail!("{}: the rotation part is not a rotation (det = {:.5})", path.display(), r.determinant());
     }
-    let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(&r));
+    let rotation = UnitQuaternion::from_quaternion(
+        *UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r)).quaternion(),
+    );
     Ok(Isometry3::from_parts(Translation3::new(values[3], values[7], values[11]), rotation))
 }
 

@@ -32,7 +32,7 @@ pub struct RunArgs {
     /// Registration voxel, metres (default: median depth of the first frame / 60).
     #[arg(long)]
     pub voxel: Option<f32>,
-    /// Farthest depth used, metres (default: fx * baseline / 3, i.e. disparity >= 3 px).
+    /// Farthest depth used, metres (default: fx * baseline / 15, i.e. disparity >= 15 px).
     #[arg(long)]
     pub max_depth: Option<f32>,
     /// Disparities searched (default: fx * baseline / 3 m rounded up to 16, 64..=128).

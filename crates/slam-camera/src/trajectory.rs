@@ -91,7 +91,9 @@ impl Trajectory {
             if (det - 1.0).abs() > 1e-2 {
                 return Err(Error::parse(path, line, format!("rotation part is not a rotation (det = {det:.4})")));
             }
-            let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(&m));
+            let rotation = UnitQuaternion::from_quaternion(
+                *UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m)).quaternion(),
+            );
             traj.timestamps_s.push(traj.poses.len() as f64);
             traj.poses.push(Pose::from_parts(Translation3::new(v[3], v[7], v[11]), rotation));
             Ok(())

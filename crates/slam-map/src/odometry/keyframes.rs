@@ -18,16 +18,21 @@ pub struct Keyframe {
     pub prepared: PreparedCloud,
 }
 
-/// A registration voxel suited to the scene: the median depth / 60, clamped to 2 cm .. 1 m.
-/// Stereo depth noise grows with depth, so far scenes get coarser voxels.
-pub fn voxel_from_depth(cloud: &PointCloud) -> f32 {
+/// Median depth (z) of a cloud, metres.
+pub fn median_depth(cloud: &PointCloud) -> Option<f32> {
     let mut depths: Vec<f32> = cloud.positions.iter().map(|p| p.z).filter(|z| z.is_finite()).collect();
     if depths.is_empty() {
-        return 0.1;
+        return None;
     }
     let mid = depths.len() / 2;
     let (_, median, _) = depths.select_nth_unstable_by(mid, f32::total_cmp);
-    (*median / 60.0).clamp(0.02, 1.0)
+    Some(*median)
+}
+
+/// A registration voxel suited to the scene: the median depth / 60, clamped to 2 cm .. 1 m.
+/// Stereo depth noise grows with depth, so far scenes get coarser voxels.
+pub fn voxel_from_depth(cloud: &PointCloud) -> f32 {
+    median_depth(cloud).map_or(0.1, |m| (m / 60.0).clamp(0.02, 1.0))
 }
 
 /// The keyframe nearest to `current` (by position) among those at least `min_gap` keyframes

@@ -9,7 +9,7 @@
 mod keyframes;
 mod settings;
 
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use nalgebra::{Isometry3, Matrix6};
 use serde::Serialize;
@@ -24,6 +24,9 @@ pub use settings::OdometrySettings;
 use crate::error::{Error, Result};
 use crate::pose_graph::{PoseGraph, PoseGraphSettings};
 use crate::voxel_map::{ExportFilter, VoxelMap, VoxelMapSettings};
+
+/// Frames with fewer registration points than this keep their predicted pose.
+const MIN_FRAME_POINTS: usize = 30;
 
 /// Wall time of each stage for one frame, milliseconds.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
@@ -105,6 +108,7 @@ pub struct StereoOdometry {
     disparity: DisparityImage,
     workspace: Workspace,
     voxel_m: Option<f32>,
+    max_depth_m: Option<f32>,
     keyframes: Vec<Keyframe>,
     /// Local map in the world frame, prepared as a registration target.
     target: Option<PreparedCloud>,
@@ -145,6 +149,7 @@ impl StereoOdometry {
         rig.validate().map_err(|e| Error::InvalidSetting { name: "rig", message: e.to_string() })?;
         let matcher = Matcher::new(settings.matcher)?;
         let voxel_m = settings.voxel_m;
+        let max_depth_m = settings.max_depth_m;
         if let Some(v) = voxel_m
             && !(v.is_finite() && v > 0.0)
         {
@@ -160,6 +165,7 @@ impl StereoOdometry {
             disparity: DisparityImage::new_invalid(0, 0),
             workspace: Workspace::new(),
             voxel_m,
+            max_depth_m,
             keyframes: Vec::new(),
             target: None,
             frames: Vec::new(),
@@ -202,7 +208,13 @@ impl StereoOdometry {
 
     /// Camera-to-world pose of every processed frame, with loop-closure corrections applied.
     pub fn trajectory(&self) -> Vec<Isometry3<f64>> {
-        self.frames.iter().map(|(kf, t_kf_frame, _)| self.keyframes[*kf].T_world_keyframe * t_kf_frame).collect()
+        self.frames
+            .iter()
+            .map(|(kf, t_kf_frame, _)| match self.keyframes.get(*kf) {
+                Some(k) => k.T_world_keyframe * t_kf_frame,
+                None => *t_kf_frame,
+            })
+            .collect()
     }
 
     /// Capture times of every processed frame, seconds.
@@ -210,26 +222,39 @@ impl StereoOdometry {
         self.frames.iter().map(|f| f.2).collect()
     }
 
+    /// The depth limit: as set, or (until the first frame resolves it) a loose 3 px disparity.
     fn max_depth_m(&self) -> f32 {
-        self.settings.max_depth_m.unwrap_or((self.rig.focal_baseline() / 3.0) as f32)
+        self.max_depth_m.unwrap_or((self.rig.focal_baseline() / 3.0) as f32)
+    }
+
+    /// Resolves the scene-dependent sizes from the first frame's cloud: the depth limit
+    /// `max(fx * b / 15, 1.5 * median depth)` (a 15 px disparity has a 1.7% depth error at
+    /// 0.25 px matching noise; near scenes keep their background) and the voxel.
+    fn resolve_scene_sizes(&mut self, cloud: &mut PointCloud) -> Result<f32> {
+        let median = keyframes::median_depth(cloud);
+        if self.max_depth_m.is_none() {
+            let limit = ((self.rig.focal_baseline() / 15.0) as f32).max(1.5 * median.unwrap_or(0.0));
+            self.max_depth_m = Some(limit);
+            let keep: Vec<usize> = (0..cloud.len()).filter(|&i| cloud.positions[i].z <= limit).collect();
+            if keep.len() < cloud.len() {
+                *cloud = cloud.select(&keep)?;
+            }
+        }
+        let voxel = self.voxel_m.unwrap_or_else(|| keyframes::voxel_from_depth(cloud));
+        self.voxel_m = Some(voxel);
+        Ok(voxel)
     }
 
     /// Back-projects the current disparity into a coloured camera-frame cloud.
     fn frame_cloud(&self, frame: &StereoFrame) -> Result<PointCloud> {
-        let (min_z, max_z) = (f64::from(self.settings.min_depth_m), f64::from(self.max_depth_m()));
-        let w = self.disparity.width;
-        let mut positions = Vec::with_capacity(self.disparity.data_px.len() / 2);
-        let mut colors = Vec::with_capacity(self.disparity.data_px.len() / 2);
-        for (i, &d) in self.disparity.data_px.iter().enumerate() {
-            let (u, v) = ((i as u32 % w), (i as u32 / w));
-            let Some(p) = self.rig.back_project(f64::from(u), f64::from(v), f64::from(d)) else { continue };
-            if p.z < min_z || p.z > max_z {
-                continue;
-            }
-            positions.push(nalgebra::Point3::new(p.x as f32, p.y as f32, p.z as f32));
-            colors.push(frame.left.rgb_at(u, v).unwrap_or([0, 0, 0]));
-        }
-        Ok(PointCloud { positions, colors: Some(colors), ..PointCloud::default() })
+        let opts = slam_cloud::DisparityToCloud {
+            min_depth_m: self.settings.min_depth_m,
+            max_depth_m: self.max_depth_m(),
+            ..slam_cloud::DisparityToCloud::default()
+        };
+        let mut cloud = slam_cloud::from_disparity(&self.disparity, &self.rig, Some(&frame.left), &opts)?;
+        cloud.pixels = None;
+        Ok(cloud)
     }
 
     fn prepare_settings(&self, voxel_m: f32) -> PrepareSettings {
@@ -251,7 +276,7 @@ impl StereoOdometry {
             kernel: self.settings.kernel,
             max_iterations: self.settings.max_iterations,
             rotation_eps_rad: 1e-5,
-            translation_eps_m: 1e-4 * f64::from(voxel_m),
+            translation_eps_m: 1e-3 * f64::from(voxel_m),
             min_fitness: self.settings.min_fitness,
             degenerate_ratio: self.settings.degenerate_ratio,
             ..RegistrationSettings::default()
@@ -276,27 +301,35 @@ impl StereoOdometry {
         }
         self.matcher.compute_into(&frame.left, &frame.right, &mut self.disparity)?;
         let t_disparity = start.elapsed();
-        let cloud = self.frame_cloud(frame)?;
-        let voxel_m = match self.voxel_m {
-            Some(v) => v,
-            None => {
-                let v = keyframes::voxel_from_depth(&cloud);
-                self.voxel_m = Some(v);
-                v
-            }
+        let mut cloud = self.frame_cloud(frame)?;
+        let voxel_m = match (self.voxel_m, self.max_depth_m) {
+            (Some(v), Some(_)) => v,
+            _ => self.resolve_scene_sizes(&mut cloud)?,
         };
-        let down = voxel_downsample(&cloud, voxel_m, VoxelMode::Centroid)?;
-        let t_cloud = start.elapsed();
-        if down.len() < 10 {
-            return Err(Error::Degenerate {
-                what: "stereo odometry",
-                message: format!("frame {} gave only {} points: no texture or no overlap?", frame.index, down.len()),
-            });
-        }
-        let registration_points = down.len();
-        let source = PreparedCloud::new(&down, &self.prepare_settings(voxel_m))?;
         let prediction = self.last_pose * self.velocity;
         let mut flags = FrameFlags::default();
+        let down = if cloud.is_empty() {
+            PointCloud::default()
+        } else {
+            voxel_downsample(&cloud, voxel_m, VoxelMode::Centroid)?
+        };
+        let t_cloud = start.elapsed();
+        let registration_points = down.len();
+        if registration_points < MIN_FRAME_POINTS {
+            // Nothing to register (a blank wall, a covered lens): keep the prediction.
+            flags.registration_failed = true;
+            return Ok(self.finish_frame(
+                frame,
+                prediction,
+                &cloud,
+                registration_points,
+                (0.0, 0.0, 0),
+                flags,
+                start,
+                (t_disparity, t_cloud, t_cloud),
+            ));
+        }
+        let source = PreparedCloud::new(&down, &self.prepare_settings(voxel_m))?;
         let (pose, fitness, rmse_m, iterations, registration) = match &self.target {
             None => (Isometry3::identity(), 1.0, 0.0, 0, None),
             Some(target) => {
@@ -316,9 +349,6 @@ impl StereoOdometry {
             }
         };
         let t_registration = start.elapsed();
-        self.velocity = if self.frames.is_empty() { Isometry3::identity() } else { self.last_pose.inverse() * pose };
-        self.last_pose = pose;
-
         let make_keyframe = match self.keyframes.last() {
             None => true,
             Some(kf) => {
@@ -332,19 +362,51 @@ impl StereoOdometry {
         if make_keyframe {
             flags.keyframe = true;
             flags.loop_closure = self.add_keyframe(frame.index, pose, down, source, registration.as_ref(), voxel_m)?;
-            if flags.loop_closure {
-                // The graph moved the newest keyframe: carry the current pose along.
-                if let Some(kf) = self.keyframes.last() {
-                    self.last_pose = kf.T_world_keyframe;
-                }
-            }
         }
-        let kf_index = self.keyframes.len().saturating_sub(1);
-        let t_kf_frame = self.keyframes[kf_index].T_world_keyframe.inverse() * self.last_pose;
-        self.frames.push((kf_index, t_kf_frame, frame.timestamp_s));
+        Ok(self.finish_frame(
+            frame,
+            pose,
+            &cloud,
+            registration_points,
+            (fitness, rmse_m, iterations),
+            flags,
+            start,
+            (t_disparity, t_cloud, t_registration),
+        ))
+    }
+
+    /// Updates the motion model and the trajectory with the frame's pose and builds its report.
+    #[allow(clippy::too_many_arguments)]
+    fn finish_frame(
+        &mut self,
+        frame: &StereoFrame,
+        pose: Isometry3<f64>,
+        cloud: &PointCloud,
+        registration_points: usize,
+        (fitness, rmse_m, iterations): (f64, f64, usize),
+        flags: FrameFlags,
+        start: Instant,
+        (t_disparity, t_cloud, t_registration): (Duration, Duration, Duration),
+    ) -> FrameReport {
+        self.velocity = if self.frames.is_empty() { Isometry3::identity() } else { self.last_pose.inverse() * pose };
+        self.last_pose = pose;
+        if flags.loop_closure
+            && let Some(kf) = self.keyframes.last()
+        {
+            // The graph moved the newest keyframe (this frame): carry the pose along.
+            self.last_pose = kf.T_world_keyframe;
+        }
+        if self.keyframes.is_empty() {
+            // No keyframe yet (the first frames had no points): anchor the trajectory here.
+            self.frames.push((usize::MAX, self.last_pose, frame.timestamp_s));
+        } else {
+            let kf_index = self.keyframes.len() - 1;
+            let t_kf_frame = self.keyframes[kf_index].T_world_keyframe.inverse() * self.last_pose;
+            self.frames.push((kf_index, t_kf_frame, frame.timestamp_s));
+        }
         let total = start.elapsed();
-        let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3;
-        Ok(FrameReport {
+        let ms = |d: Duration| d.as_secs_f64() * 1e3;
+        FrameReport {
             index: frame.index,
             timestamp_s: frame.timestamp_s,
             T_world_camera: self.last_pose,
@@ -356,12 +418,12 @@ impl StereoOdometry {
             flags,
             timings: StageTimings {
                 disparity_ms: ms(t_disparity),
-                cloud_ms: ms(t_cloud - t_disparity),
-                registration_ms: ms(t_registration - t_cloud),
-                map_ms: ms(total - t_registration),
+                cloud_ms: ms(t_cloud.saturating_sub(t_disparity)),
+                registration_ms: ms(t_registration.saturating_sub(t_cloud)),
+                map_ms: ms(total.saturating_sub(t_registration)),
                 total_ms: ms(total),
             },
-        })
+        }
     }
 
     /// Adds a keyframe, rebuilds the local map and looks for a loop closure (returned: whether

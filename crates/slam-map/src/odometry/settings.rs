@@ -13,7 +13,8 @@ pub struct OdometrySettings {
     /// Nearest depth turned into points, metres.
     pub min_depth_m: f32,
     /// Farthest depth turned into points, metres (stereo depth error grows with depth squared);
-    /// `None`: 60 disparity-pixel-equivalents of the rig, i.e. `fx * baseline / 3`.
+    /// `None`: the depth of a 15 px disparity, `fx * baseline / 15`, where a 0.25 px matching
+    /// error is a 1.7% depth error.
     pub max_depth_m: Option<f32>,
     /// Voxel of the registration clouds, metres; `None`: median depth / 60 of the first frame.
     pub voxel_m: Option<f32>,

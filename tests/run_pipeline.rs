@@ -1,0 +1,97 @@
+//! End to end: `slam-rs run` on synthetic presets and on the shared KITTI clip, with accuracy
+//! bounds that fail when the system regresses, and every output file parsed back.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::Path;
+use std::process::Command;
+
+use slam_camera::{Trajectory, require_data};
+
+fn run(args: &[&str]) -> serde_json::Value {
+    let out = Command::new(env!("CARGO_BIN_EXE_slam-rs")).args(args).output().expect("run slam-rs");
+    assert!(out.status.success(), "slam-rs {args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("one JSON object on stdout")
+}
+
+fn metric(report: &serde_json::Value, path: &[&str]) -> f64 {
+    let mut v = &report["metrics"];
+    for p in path {
+        v = &v[*p];
+    }
+    v.as_f64().unwrap_or_else(|| panic!("no metric {path:?} in {report}"))
+}
+
+/// Every output of a run exists and parses back.
+fn check_outputs(dir: &Path, frames: usize) {
+    let tum = Trajectory::read_tum(&dir.join("trajectory.txt")).unwrap();
+    let kitti = Trajectory::read_kitti(&dir.join("trajectory_kitti.txt")).unwrap();
+    assert_eq!(tum.len(), frames);
+    assert_eq!(kitti.len(), frames);
+    for (a, b) in tum.poses.iter().zip(&kitti.poses) {
+        assert!((a.inverse() * b).translation.vector.norm() < 1e-6, "TUM and KITTI files disagree");
+    }
+    let map = slam_cloud::io::read_cloud(&dir.join("map.ply")).unwrap();
+    assert!(map.len() > 1000 && map.colors.is_some(), "map has {} points", map.len());
+    let yaml = std::fs::read_to_string(dir.join("occupancy.yaml")).unwrap();
+    assert!(yaml.contains("image: occupancy.png") && yaml.contains("resolution:"));
+    let grid = image::open(dir.join("occupancy.png")).unwrap();
+    assert!(grid.width() > 10 && grid.height() > 10);
+    let overview = image::open(dir.join("overview.png")).unwrap();
+    assert!(overview.width() >= 64);
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["per_frame"].as_array().unwrap().len(), frames);
+}
+
+#[test]
+fn lateral_preset_drifts_little_and_writes_valid_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    let r = run(&["run", "sim:lateral", "--width", "320", "--height", "240", "--frames", "20", "--out", out, "--json"]);
+    assert_eq!(r["frames"], 20);
+    let drift = metric(&r, &["drift", "translation_pct"]);
+    let final_m = metric(&r, &["final_pose", "translation_m"]);
+    eprintln!("lateral 320x240x20: drift {drift:.3}% final {final_m:.4} m");
+    assert!(drift < 4.0, "lateral drift {drift}%");
+    check_outputs(dir.path(), 20);
+}
+
+#[test]
+fn kitti_clip_runs_with_bounded_drift() {
+    let data = require_data!("kitti/straight_51");
+    let dir = tempfile::tempdir().unwrap();
+    let r = run(&["run", data.to_str().unwrap(), "--out", dir.path().to_str().unwrap(), "--json"]);
+    assert_eq!(r["frames"], 51);
+    let drift = metric(&r, &["drift", "translation_pct"]);
+    eprintln!("KITTI straight_51: drift {drift:.3}% ATE {:.3} m", metric(&r, &["ate", "translation_m", "rmse"]));
+    assert!(drift < 6.0, "KITTI drift {drift}%");
+    check_outputs(dir.path(), 51);
+}
+
+#[test]
+fn a_missing_right_image_is_skipped_and_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = dir.path().join("seq");
+    run(&[
+        "simulate",
+        "frontal",
+        "--out",
+        seq.to_str().unwrap(),
+        "--frames",
+        "6",
+        "--width",
+        "320",
+        "--height",
+        "240",
+        "--json",
+    ]);
+    std::fs::remove_file(seq.join("image_r/000003.png")).unwrap();
+    let out = dir.path().join("out");
+    let r = run(&["run", seq.to_str().unwrap(), "--out", out.to_str().unwrap(), "--json"]);
+    assert_eq!(r["frames"], 5);
+    let skipped = r["skipped_frames"].as_array().unwrap();
+    assert_eq!(skipped.len(), 1);
+    assert!(skipped[0].as_str().unwrap().contains("000003.png"));
+    assert_eq!(Trajectory::read_tum(&out.join("trajectory.txt")).unwrap().len(), 5);
+}
