@@ -1,6 +1,6 @@
 //! Closed-form least-squares alignment of two point sets (Umeyama 1991), with or without scale.
 
-use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use serde::Serialize;
 
 use crate::error::{Error, Result};
@@ -111,7 +111,9 @@ pub fn umeyama(source: &[Point3<f64>], target: &[Point3<f64>], with_scale: bool)
     } else {
         1.0
     };
-    let rotation = UnitQuaternion::from_matrix(&rotation);
+    // Closed form (Shepperd): the SVD product is orthonormal; nalgebra's iterative
+    // `from_matrix` can fail to terminate on exact inputs such as the identity.
+    let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(rotation));
     let translation = mean_t - rotation * mean_s * scale;
     Ok(AlignmentTransform { T_gt_estimate: Isometry3::from_parts(Translation3::from(translation), rotation), scale })
 }

@@ -64,9 +64,9 @@ fn ray_cast_distance_equals_the_wall_distance() {
     let origin = Point3::new(0.3, -0.2, 1.0);
     let t = map.cast_ray(&origin, &Vector3::z(), 100.0).unwrap();
     assert!((t - 4.0).abs() < 1e-4, "{t}");
-    // Oblique: 45° in x-z, path length 4 * sqrt 2.
-    let t = map.cast_ray(&origin, &Vector3::new(1.0, 0.0, 1.0), 100.0).unwrap();
-    assert!((t - 4.0 * 2f32.sqrt()).abs() < 1e-3, "{t}");
+    // Oblique in x-z (hits at x = 2.3, inside the wall): path length 4 * sqrt(1.25).
+    let t = map.cast_ray(&origin, &Vector3::new(0.5, 0.0, 1.0), 100.0).unwrap();
+    assert!((t - 4.0 * 1.25f32.sqrt()).abs() < 1e-3, "{t}");
     assert!(map.cast_ray(&origin, &-Vector3::z(), 100.0).is_none());
     assert!(map.cast_ray(&origin, &Vector3::z(), 3.0).is_none());
 }
