@@ -57,7 +57,11 @@ impl LocalMap {
         if settings.max_points_per_voxel == 0 {
             return Err(Error::setting("max_points_per_voxel", "must be at least 1"));
         }
-        if !(settings.max_distance_m > 0.0) || !(settings.min_point_spacing_m >= 0.0) {
+        if settings.max_distance_m.is_nan()
+            || settings.max_distance_m <= 0.0
+            || settings.min_point_spacing_m.is_nan()
+            || settings.min_point_spacing_m < 0.0
+        {
             return Err(Error::setting(
                 "max_distance_m / min_point_spacing_m",
                 "must be positive / non-negative metres",

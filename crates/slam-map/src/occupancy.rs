@@ -85,7 +85,7 @@ impl OccupancyGrid {
     pub fn cell_of(&self, x: f64, z: f64) -> Option<(u32, u32)> {
         let c = ((x - self.origin_x_m) / self.resolution_m).floor();
         let r = ((z - self.origin_z_m) / self.resolution_m).floor();
-        (c >= 0.0 && r >= 0.0 && c < self.width as f64 && r < self.height as f64).then(|| (c as u32, r as u32))
+        (c >= 0.0 && r >= 0.0 && c < self.width as f64 && r < self.height as f64).then_some((c as u32, r as u32))
     }
 
     /// State at world (x, z); `Unknown` outside the grid.
@@ -99,7 +99,12 @@ impl OccupancyGrid {
         if !(s.resolution_m.is_finite() && s.resolution_m > 0.0) {
             return Err(Error::setting("resolution_m", format!("must be positive metres, got {}", s.resolution_m)));
         }
-        if !(s.min_y_m <= s.max_y_m) || !(s.max_range_m > 0.0) {
+        if s.min_y_m.is_nan()
+            || s.max_y_m.is_nan()
+            || s.min_y_m > s.max_y_m
+            || s.max_range_m.is_nan()
+            || s.max_range_m <= 0.0
+        {
             return Err(Error::setting(
                 "min_y_m / max_y_m / max_range_m",
                 "need min_y_m <= max_y_m and a positive range",

@@ -170,8 +170,8 @@ impl VoxelMap {
                     let w = 1.0 / m.count as f32;
                     m.position += (pw - m.position) * w;
                     if let Some(c) = color {
-                        for k in 0..3 {
-                            m.color_sum[k] += u32::from(c[k]);
+                        for (sum, v) in m.color_sum.iter_mut().zip(c) {
+                            *sum += u32::from(*v);
                         }
                         m.color_count += 1;
                     }
