@@ -116,7 +116,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         }
         reports.push(report);
         bar.inc(1);
-        if reports.len() % CHECKPOINT_FRAMES == 0 {
+        if reports.len().is_multiple_of(CHECKPOINT_FRAMES) {
             let traj = Trajectory { timestamps_s: odometry.timestamps(), poses: odometry.trajectory() };
             write_trajectories(&args.out, &traj)?;
         }
