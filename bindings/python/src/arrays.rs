@@ -279,8 +279,8 @@ pub fn image_to_array<T: numpy::Element>(
 }
 
 /// A rigid transform from a `(4, 4)` (last row `0 0 0 1`) or `(3, 4)` float array. The rotation
-/// block must be a rotation (orthonormal within 1e-4, det +1); it is re-orthonormalised exactly
-/// like the CLI's `--init` reader.
+/// block must be a rotation (orthonormal within 1e-4, det +1); it is converted exactly like the
+/// CLI's `--init` reader.
 pub fn pose_from_view(m: ArrayView2<'_, f64>, what: &str) -> PyResult<Isometry3<f64>> {
     let shape = m.shape();
     if !((shape[0] == 4 || shape[0] == 3) && shape[1] == 4) {
@@ -303,7 +303,11 @@ pub fn pose_from_view(m: ArrayView2<'_, f64>, what: &str) -> PyResult<Isometry3<
             r.determinant()
         )));
     }
-    let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(&r));
+    // Closed form, then renormalised: the same steps as the CLI's `--init` reader (nalgebra's
+    // iterative `from_matrix` can fail to terminate on exact identities).
+    let rotation = UnitQuaternion::from_quaternion(
+        *UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r)).quaternion(),
+    );
     Ok(Isometry3::from_parts(Translation3::new(m[[0, 3]], m[[1, 3]], m[[2, 3]]), rotation))
 }
 
@@ -389,4 +393,19 @@ pub fn frame_image_from_array(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<sl
     let c = a.cast::<PyArray3<u8>>().map_err(|e| invalid(format!("{what}: {e}")))?.readonly();
     let data: Vec<u8> = c.as_array().iter().copied().collect();
     image::RgbImage::from_raw(width, height, data).map(slam_camera::FrameImage::Rgb).ok_or_else(bad)
+}
+
+/// A `(H, W)` uint16 image (depth sensors) as row-major values.
+pub fn u16_image(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<(Vec<u16>, u32, u32)> {
+    let a = as_ndarray(obj, what)?;
+    let shape = a.shape().to_vec();
+    if shape.len() != 2 {
+        return Err(invalid(format!("{what}: expected a 2-D (H, W) array, got shape {}", shape_str(&shape))));
+    }
+    let (w, h) = image_dims(&shape, what)?;
+    let d = a
+        .cast::<PyArray2<u16>>()
+        .map_err(|_| invalid(format!("{what}: expected dtype uint16 (raw sensor units), got {}", dtype_name(&a))))?
+        .readonly();
+    Ok((d.as_array().iter().copied().collect(), w, h))
 }

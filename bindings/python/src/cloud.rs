@@ -8,10 +8,25 @@ use pyo3::prelude::*;
 use slam_cloud::{PointCloud, VoxelMode};
 
 use crate::arrays::{
-    colors_from_array, colors_to_array, flat_to_array3, points_from_array, pose_from_array, rows_to_array,
-    vectors_from_array,
+    bool_image, colors_from_array, colors_to_array, flat_to_array3, float_image, frame_image_from_array,
+    points_from_array, pose_from_array, rows_to_array, u16_image, vectors_from_array,
 };
+use crate::datasets::PyStereoRig;
 use crate::error::{PyResultExt, invalid};
+use numpy::ndarray::Array1;
+use numpy::{IntoPyArray, PyArray1};
+use slam_cloud::from_image::{ImageToCloud, PinholeIntrinsics};
+use slam_disparity::DisparityImage;
+
+/// Reads an optional `(H, W)` bool mask of the pixels to keep and checks its size.
+fn pixel_mask(mask: Option<&Bound<'_, PyAny>>, width: u32, height: u32) -> PyResult<Option<Vec<bool>>> {
+    let Some(m) = mask.filter(|m| !m.is_none()) else { return Ok(None) };
+    let (flags, w, h) = bool_image(m, "mask")?;
+    if (w, h) != (width, height) {
+        return Err(invalid(format!("mask is {w}x{h} but the image is {width}x{height}")));
+    }
+    Ok(Some(flags))
+}
 
 /// An `(x, y, z)` triple as Python sees it.
 type Xyz = (f32, f32, f32);
@@ -65,6 +80,94 @@ impl PyPointCloud {
             cloud.set_normals(Some(n))?;
         }
         Ok(cloud)
+    }
+
+    /// Back-projects a `(H, W)` float disparity (pixels, NaN/<=0 invalid) with `rig` into the
+    /// left camera frame (x right, y down, z forward, metres). `colors`: the left image
+    /// (`(H, W)` or `(H, W, 3)` uint8). Points outside `[min_depth, max_depth]` metres are
+    /// dropped; `stride` keeps every k-th valid pixel, `pixel_step` visits every k-th row and
+    /// column, `mask` (`(H, W)` bool) selects pixels. `pixels` then holds `v * W + u`.
+    #[staticmethod]
+    #[pyo3(signature = (disparity, rig, colors=None, *, min_depth=0.0, max_depth=f32::INFINITY, stride=1,
+        pixel_step=1, mask=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn from_disparity(
+        py: Python<'_>,
+        disparity: &Bound<'_, PyAny>,
+        rig: PyRef<'_, PyStereoRig>,
+        colors: Option<&Bound<'_, PyAny>>,
+        min_depth: f32,
+        max_depth: f32,
+        stride: usize,
+        pixel_step: u32,
+        mask: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        let (data_px, width, height) = float_image(disparity, "disparity")?;
+        let colour = colors.filter(|c| !c.is_none()).map(|c| frame_image_from_array(c, "colors")).transpose()?;
+        let mask = pixel_mask(mask, width, height)?;
+        let rig = rig.inner;
+        let disparity = DisparityImage { width, height, data_px };
+        let cloud = py.detach(|| {
+            let opts = ImageToCloud {
+                min_depth_m: min_depth,
+                max_depth_m: max_depth,
+                stride,
+                pixel_step,
+                mask: mask.as_deref(),
+            };
+            slam_cloud::from_image::from_disparity(&disparity, &rig, colour.as_ref(), &opts)
+        });
+        Ok(Self::from_cloud(cloud.py()?))
+    }
+
+    /// Back-projects a `(H, W)` uint16 depth image (`depth_scale` units per metre, e.g. 5000 for
+    /// TUM, 1000 for many sensors; 0 = missing) with pinhole `intrinsics` `(fx, fy, cx, cy)`
+    /// pixels (`fy` may be negative). `colors`: `(H, W, 3)` (or grey `(H, W)`) uint8. Other
+    /// options as in `from_disparity`.
+    #[staticmethod]
+    #[pyo3(signature = (depth, intrinsics, depth_scale, colors=None, *, min_depth=0.0, max_depth=f32::INFINITY,
+        stride=1, pixel_step=1, mask=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn from_depth(
+        py: Python<'_>,
+        depth: &Bound<'_, PyAny>,
+        intrinsics: (f64, f64, f64, f64),
+        depth_scale: f32,
+        colors: Option<&Bound<'_, PyAny>>,
+        min_depth: f32,
+        max_depth: f32,
+        stride: usize,
+        pixel_step: u32,
+        mask: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        let (raw, width, height) = u16_image(depth, "depth")?;
+        let depth = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(width, height, raw)
+            .ok_or_else(|| invalid("depth: pixel buffer does not match its shape"))?;
+        let colour = colors
+            .filter(|c| !c.is_none())
+            .map(|c| frame_image_from_array(c, "colors").map(|f| f.to_rgb().into_owned()))
+            .transpose()?;
+        let mask = pixel_mask(mask, width, height)?;
+        let (fx, fy, cx, cy) = intrinsics;
+        let k = PinholeIntrinsics { fx, fy, cx, cy };
+        let cloud = py.detach(|| {
+            let opts = ImageToCloud {
+                min_depth_m: min_depth,
+                max_depth_m: max_depth,
+                stride,
+                pixel_step,
+                mask: mask.as_deref(),
+            };
+            slam_cloud::from_image::from_depth(&depth, depth_scale, &k, colour.as_ref(), &opts)
+        });
+        Ok(Self::from_cloud(cloud.py()?))
+    }
+
+    /// Source pixel `v * width + u` of each point (clouds built from images), `(N,)` uint32,
+    /// or None.
+    #[getter]
+    fn pixels<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray1<u32>>> {
+        self.inner.pixels.as_ref().map(|p| Array1::from_vec(p.clone()).into_pyarray(py))
     }
 
     /// Reads a PLY file (ASCII or binary; other formats as the Rust reader learns them).

@@ -155,3 +155,39 @@ def test_bunny_reads_with_its_point_count():
 
 def test_structured_cloud_helper_is_finite():
     assert np.isfinite(structured_cloud(1000)).all()
+
+
+def test_from_disparity_matches_the_simulated_depth():
+    seq = slam_rs.simulate("frontal", frames=1, width=160, height=120)
+    f, rig = seq[0], seq.rig
+    cloud = slam_rs.PointCloud.from_disparity(f.disparity, rig, f.left, max_depth=20.0)
+    pix = cloud.pixels
+    assert len(cloud) == len(pix) > 0.5 * np.isfinite(f.disparity).sum()
+    v, u = np.divmod(pix.astype(np.int64), 160)
+    z = f.depth.ravel()[pix]
+    np.testing.assert_allclose(cloud.points[:, 2], z, rtol=1e-4)
+    np.testing.assert_allclose(cloud.points[:, 0], (u - rig.cx) * z / rig.fx, rtol=1e-4, atol=1e-5)
+    np.testing.assert_array_equal(cloud.colors, f.left.reshape(-1, 3)[pix])
+    half = slam_rs.PointCloud.from_disparity(f.disparity, rig, stride=2, max_depth=20.0)
+    assert len(half) == (len(cloud) + 1) // 2 and half.colors is None
+    with pytest.raises(slam_rs.InvalidInputError, match="rig"):
+        slam_rs.PointCloud.from_disparity(f.disparity[:, :100], rig)
+
+
+def test_from_depth_hand_computed():
+    depth = np.full((4, 5), 2000, dtype=np.uint16)
+    depth[0, 0] = 0  # missing
+    cloud = slam_rs.PointCloud.from_depth(depth, (100.0, 100.0, 2.0, 1.5), 1000.0)
+    assert len(cloud) == 19
+    np.testing.assert_allclose(cloud.points[:, 2], 2.0)
+    v, u = np.divmod(cloud.pixels.astype(np.int64), 5)
+    np.testing.assert_allclose(cloud.points[:, 0], (u - 2.0) * 2.0 / 100.0, atol=1e-6)
+    np.testing.assert_allclose(cloud.points[:, 1], (v - 1.5) * 2.0 / 100.0, atol=1e-6)
+    mask = np.zeros((4, 5), dtype=bool)
+    mask[2, 3] = True
+    one = slam_rs.PointCloud.from_depth(depth, (100.0, 100.0, 2.0, 1.5), 1000.0, mask=mask)
+    assert one.pixels.tolist() == [13]
+    with pytest.raises(slam_rs.InvalidInputError, match="uint16"):
+        slam_rs.PointCloud.from_depth(depth.astype(np.float32), (100.0, 100.0, 2.0, 1.5), 1000.0)
+    with pytest.raises(slam_rs.InvalidInputError, match="depth_scale"):
+        slam_rs.PointCloud.from_depth(depth, (100.0, 100.0, 2.0, 1.5), 0.0)

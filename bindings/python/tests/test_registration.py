@@ -60,6 +60,17 @@ def test_equals_cli(scene_pair, cli, method):
     np.testing.assert_allclose(reg_arrays.transform, reg.transform, rtol=0, atol=1e-9)
 
 
+def test_init_equals_cli(scene_pair, cli):
+    source, target, t_true, folder = scene_pair
+    init = rigid([0.0, 1.0, 0.0], np.radians(3.0), t_true[:3, 3] * 0.8)
+    init_file = folder / "init.txt"
+    init_file.write_text("\n".join(" ".join(f"{v:.17g}" for v in row) for row in init) + "\n")
+    out = cli.json("register", folder / "source.ply", folder / "target.ply", "--method", "plane", "--voxel", "0.2",
+                   "--init", init_file)
+    reg = slam_rs.register(source, target, init=init, method="plane", voxel=0.2)
+    np.testing.assert_allclose(reg.transform, np.array(out["T_target_source"]), rtol=0, atol=1e-9)
+
+
 def test_bunny_equals_cli_and_ground_truth(cli):
     folder = require_data("clouds", "bunny")
     src, tgt = folder / "bun045.ply", folder / "bun000.ply"

@@ -84,6 +84,36 @@ class PointCloud:
     @staticmethod
     def read(path: _Path) -> "PointCloud":
         """Reads a PLY file."""
+    @staticmethod
+    def from_disparity(
+        disparity: npt.ArrayLike,
+        rig: "StereoRig",
+        colors: Optional[_Image] = None,
+        *,
+        min_depth: float = 0.0,
+        max_depth: float = float("inf"),
+        stride: int = 1,
+        pixel_step: int = 1,
+        mask: Optional[npt.NDArray[np.bool_]] = None,
+    ) -> "PointCloud":
+        """Back-projects an (H, W) disparity (pixels) with a rig; colours from the left image."""
+    @staticmethod
+    def from_depth(
+        depth: npt.NDArray[np.uint16],
+        intrinsics: Tuple[float, float, float, float],
+        depth_scale: float,
+        colors: Optional[_Image] = None,
+        *,
+        min_depth: float = 0.0,
+        max_depth: float = float("inf"),
+        stride: int = 1,
+        pixel_step: int = 1,
+        mask: Optional[npt.NDArray[np.bool_]] = None,
+    ) -> "PointCloud":
+        """Back-projects an (H, W) uint16 depth image (depth_scale units per metre)."""
+    @property
+    def pixels(self) -> Optional[npt.NDArray[np.uint32]]:
+        """Source pixel v * W + u of each point, or None."""
     def write(self, path: _Path) -> None:
         """Writes the cloud; format by extension (.ply binary)."""
     points: npt.NDArray[np.float32]
