@@ -15,13 +15,15 @@ fn params_from_args(
     min_disparity: i32,
     num_disparities: u32,
     prefilter: &str,
-    prefilter_cap: u8,
+    prefilter_cap: u32,
     texture_threshold: u32,
     uniqueness_ratio: u32,
     lr_check_px: Option<f32>,
     speckle: Option<(u32, f32)>,
     subpixel: &str,
 ) -> PyResult<MatcherParams> {
+    let prefilter_cap = u8::try_from(prefilter_cap)
+        .map_err(|_| invalid(format!("prefilter_cap = {prefilter_cap}: expected 1..=63 grey levels")))?;
     let prefilter = match prefilter.to_ascii_lowercase().as_str() {
         "xsobel" | "x_sobel" | "sobel" => Prefilter::XSobel { cap: prefilter_cap },
         "normalized" | "normalised" | "normalized_response" => Prefilter::NormalizedResponse { cap: prefilter_cap },
@@ -96,7 +98,7 @@ impl PyMatcher {
         min_disparity: i32,
         num_disparities: u32,
         prefilter: &str,
-        prefilter_cap: u8,
+        prefilter_cap: u32,
         texture_threshold: u32,
         uniqueness_ratio: u32,
         lr_check_px: Option<f32>,
@@ -203,7 +205,7 @@ pub fn disparity<'py>(
     min_disparity: i32,
     num_disparities: u32,
     prefilter: &str,
-    prefilter_cap: u8,
+    prefilter_cap: u32,
     texture_threshold: u32,
     uniqueness_ratio: u32,
     lr_check_px: Option<f32>,

@@ -92,5 +92,7 @@ def test_bad_inputs_raise():
         slam_rs.disparity(g, g, num_disparities=64)
     with pytest.raises(slam_rs.InvalidInputError, match="non-empty"):
         slam_rs.disparity(np.zeros((0, 5), dtype=np.uint8), np.zeros((0, 5), dtype=np.uint8))
+    with pytest.raises(slam_rs.InvalidInputError, match="prefilter_cap"):
+        slam_rs.disparity(g, g, prefilter_cap=300)
     with pytest.raises(slam_rs.InvalidInputError, match="lr_check_px"):
         slam_rs.disparity(g, g, lr_check_px=float("nan"))
