@@ -251,7 +251,8 @@ fn write_outputs(dir: &Path, out: &RunOutput, summary: &serde_json::Value) -> Py
     std::fs::write(&path, text).map_err(|e| new_err(Kind::DataFile, format!("{}: {e}", path.display())))
 }
 
-/// Opens what `run` was given: a `SimSequence`, a `StereoSequence`, `"sim:<preset>"` or a folder.
+/// Opens what `run` was given: a `SimSequence`, a `StereoSequence`, `"sim:<preset>"`, a ROS 2
+/// bag (`.mcap` file or rosbag2 folder) or a KITTI / stereo folder.
 fn open_input(input: &Bound<'_, PyAny>) -> PyResult<Box<dyn StereoSource>> {
     if let Ok(sim) = input.cast::<PySimSequence>() {
         return Ok(Box::new(sim.get().sequence().clone().into_source()));
@@ -267,6 +268,14 @@ fn open_input(input: &Bound<'_, PyAny>) -> PyResult<Box<dyn StereoSource>> {
         let seq = preset.sequence(&slam_sim::SimConfig::default()).py()?;
         return Ok(Box::new(seq.into_source()));
     }
+    let is_bag = if text.is_file() {
+        text.extension().is_some_and(|e| e == "mcap")
+    } else {
+        text.join("metadata.yaml").is_file()
+    };
+    if is_bag {
+        return Ok(Box::new(slam_camera::bag::BagStereoSource::open(&text).py()?));
+    }
     if slam_camera::kitti::is_kitti_layout(&text) {
         return Ok(Box::new(slam_camera::open_kitti(&text).py()?));
     }
@@ -275,8 +284,8 @@ fn open_input(input: &Bound<'_, PyAny>) -> PyResult<Box<dyn StereoSource>> {
 
 /// Runs the whole pipeline over a sequence, like `slam-rs run`, with the GIL released.
 ///
-/// `input`: a KITTI or stereo folder path, `"sim:<preset>"`, a `StereoSequence` or a
-/// `SimSequence`. With `out`, writes trajectory.txt (TUM), trajectory_kitti.txt, map.ply and
+/// `input`: a KITTI or stereo folder path, a ROS 2 bag (`.mcap` or rosbag2 folder),
+/// `"sim:<preset>"`, a `StereoSequence` or a `SimSequence`. With `out`, writes trajectory.txt (TUM), trajectory_kitti.txt, map.ply and
 /// report.json there. Returns a dict: `trajectory` `(N, 4, 4)`, `timestamps`, `map`
 /// (`PointCloud`), `per_frame` (list of frame reports), `keyframes`, `loop_closures`,
 /// `voxel_m`, `num_disparities`, `wall_s`, `frames_per_s`, `skipped_frames`, and `metrics`

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import slam_rs
+from conftest import require_data
 
 
 @pytest.fixture(scope="module")
@@ -42,6 +43,16 @@ def test_run_writes_outputs_and_evaluates(lateral, tmp_path):
     report = json.loads((tmp_path / "report.json").read_text())
     assert len(report["per_frame"]) == 8
     assert len(slam_rs.PointCloud.read(tmp_path / "map.ply")) == len(result["map"])
+
+
+def test_run_on_the_kitti_bag_moves_forward_like_the_ground_truth():
+    bag = require_data("mcap", "kitti_straight_5_stereo.mcap")
+    result = slam_rs.run(str(bag), max_frames=3, loop_closure=False)
+    assert result["frames"] == 3
+    gt = slam_rs.read_trajectory(require_data("kitti", "straight_51", "poses.txt"))[1][:3]
+    travelled_gt = np.linalg.norm(gt[2][:3, 3] - gt[0][:3, 3])
+    travelled = np.linalg.norm(result["trajectory"][2][:3, 3])
+    assert abs(travelled - travelled_gt) < 0.3 * travelled_gt, (travelled, travelled_gt)
 
 
 def test_run_rejects_unknown_input(tmp_path):

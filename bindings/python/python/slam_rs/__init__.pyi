@@ -391,5 +391,5 @@ def run(
     loop_closure: bool = True,
     max_frames: Optional[int] = None,
 ) -> dict:
-    """The whole pipeline over a sequence, like `slam-rs run`."""
+    """The whole pipeline over a KITTI/stereo folder, a ROS 2 bag, "sim:<preset>" or a sequence object."""
 
