@@ -109,6 +109,7 @@ pub struct StereoOdometry {
     workspace: Workspace,
     voxel_m: Option<f32>,
     max_depth_m: Option<f32>,
+    pixel_step: u32,
     keyframes: Vec<Keyframe>,
     /// Local map in the world frame, prepared as a registration target.
     target: Option<PreparedCloud>,
@@ -166,6 +167,7 @@ impl StereoOdometry {
             workspace: Workspace::new(),
             voxel_m,
             max_depth_m,
+            pixel_step: 1,
             keyframes: Vec::new(),
             target: None,
             frames: Vec::new(),
@@ -242,6 +244,14 @@ impl StereoOdometry {
         }
         let voxel = self.voxel_m.unwrap_or_else(|| keyframes::voxel_from_depth(cloud));
         self.voxel_m = Some(voxel);
+        // Visit every k-th row and column when a pixel at the median depth is much smaller
+        // than a voxel: 4 pixels per voxel edge at that depth are plenty for a centroid.
+        if self.settings.pixel_step == 0 {
+            let footprint = median.unwrap_or(1.0) / self.rig.fx as f32;
+            self.pixel_step = ((voxel / (4.0 * footprint)).floor() as u32).clamp(1, 4);
+        } else {
+            self.pixel_step = self.settings.pixel_step;
+        }
         Ok(voxel)
     }
 
@@ -250,6 +260,7 @@ impl StereoOdometry {
         let opts = slam_cloud::DisparityToCloud {
             min_depth_m: self.settings.min_depth_m,
             max_depth_m: self.max_depth_m(),
+            pixel_step: self.pixel_step,
             ..slam_cloud::DisparityToCloud::default()
         };
         let mut cloud = slam_cloud::from_disparity(&self.disparity, &self.rig, Some(&frame.left), &opts)?;

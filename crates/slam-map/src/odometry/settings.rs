@@ -18,6 +18,9 @@ pub struct OdometrySettings {
     pub max_depth_m: Option<f32>,
     /// Voxel of the registration clouds, metres; `None`: median depth / 60 of the first frame.
     pub voxel_m: Option<f32>,
+    /// Back-project every k-th row and column only; `0`: chosen from the first frame so that a
+    /// voxel at the median depth still spans about 4 sampled pixels (1..=4).
+    pub pixel_step: u32,
     /// Error metric of the frame-to-map registration.
     pub method: Method,
     /// Robust kernel of the frame-to-map registration (scale in metres).
@@ -55,6 +58,7 @@ impl Default for OdometrySettings {
             min_depth_m: 0.3,
             max_depth_m: None,
             voxel_m: None,
+            pixel_step: 0,
             method: Method::Gicp,
             kernel: RobustKernel::None,
             max_iterations: 30,
