@@ -10,7 +10,6 @@
 //! S2 sin H2)|`, in `[0, 2]`. It is continuous at the hue wrap-around and makes hue matter
 //! less for unsaturated (greyish) colours whose hue is unreliable.
 
-use rayon::prelude::*;
 use std::sync::OnceLock;
 
 /// Quantised hue (`0..=255` for `[0, 360)` degrees) and saturation (`0..=255` for `[0, 1]`).
@@ -71,11 +70,20 @@ fn quantise(rgb: [u8; 3]) -> HueSat {
 fn table() -> &'static [HueSat] {
     static TABLE: OnceLock<Vec<HueSat>> = OnceLock::new();
     TABLE.get_or_init(|| {
+        // Plain scoped threads, not rayon: the first call often comes from inside a rayon
+        // job, and rayon workers blocked on this OnceLock could never run rayon sub-tasks of
+        // the initialiser (a deadlock).
         let mut t = vec![HueSat { hue_q: 0, sat_q: 0 }; 1 << 24];
-        t.par_chunks_mut(1 << 16).enumerate().for_each(|(hi, chunk)| {
-            let r = hi as u8;
-            for (lo, out) in chunk.iter_mut().enumerate() {
-                *out = quantise([r, (lo >> 8) as u8, lo as u8]);
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).clamp(1, 16);
+        let per_thread = (256usize).div_ceil(threads) << 16;
+        std::thread::scope(|scope| {
+            for (part, block) in t.chunks_mut(per_thread).enumerate() {
+                scope.spawn(move || {
+                    for (i, out) in block.iter_mut().enumerate() {
+                        let index = part * per_thread + i;
+                        *out = quantise([(index >> 16) as u8, (index >> 8) as u8, index as u8]);
+                    }
+                });
             }
         });
         t
