@@ -96,14 +96,14 @@ impl StereoRig {
     }
 
     /// Reads a KITTI odometry `calib.txt`: rows `P0: ...` and `P1: ...` (3x4, row-major), or
-    /// the first two unlabelled rows of 12 numbers. Baseline = -P1[0,3] / P1[0,0].
+    /// the first two unlabelled rows of 12 numbers. Baseline = `-P1[0,3] / P1[0,0]`.
     /// KITTI calibration files hold no image size: pass it (read it from the first image).
     pub fn from_kitti_calib(path: &Path, width: u32, height: u32) -> Result<Self> {
         Self::from_kitti_calib_rows(path, 0, 1, width, height)
     }
 
     /// Reads the rig of cameras `Pleft`/`Pright` (e.g. 2 and 3 for KITTI's colour pair) from a
-    /// KITTI `calib.txt`; unlabelled files are indexed by row. Baseline = -(Pr[0,3] - Pl[0,3]) / Pr[0,0].
+    /// KITTI `calib.txt`; unlabelled files are indexed by row. Baseline = `-(Pr[0,3] - Pl[0,3]) / Pr[0,0]`.
     pub fn from_kitti_calib_rows(path: &Path, left: usize, right: usize, width: u32, height: u32) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
         let mut rows: Vec<(Option<String>, [f64; 12], usize)> = Vec::new();
@@ -188,7 +188,7 @@ impl StereoRig {
 
     /// Reads a pair of ROS `CameraInfo`-style YAML files (as written by `camera_calibration`):
     /// `image_width`, `image_height` and `projection_matrix: {data: [12 numbers]}`; intrinsics
-    /// from the left P, baseline = -P_right[0,3] / P_right[0,0].
+    /// from the left P, baseline = `-P_right[0,3] / P_right[0,0]`.
     pub fn from_camera_info_yaml(left: &Path, right: &Path) -> Result<Self> {
         let l = CameraInfoYaml::read(left)?;
         let r = CameraInfoYaml::read(right)?;

@@ -2,7 +2,7 @@
 //! original method; or Gauss-Newton), point-to-plane and GICP, with robust kernels,
 //! rejection stages, coarse-to-fine pyramids, degeneracy flags and deterministic parallelism.
 //!
-//! Prepare each cloud once ([`PreparedCloud::new`]) and call [`register`]; or use
+//! Prepare each cloud once ([`PreparedCloud::new`]) and call [`register()`]; or use
 //! [`register_clouds`] for a one-off.
 
 pub mod adaptive;
