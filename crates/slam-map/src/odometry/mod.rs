@@ -78,6 +78,9 @@ pub struct FrameReport {
     pub rmse_m: f64,
     /// Registration iterations.
     pub iterations: usize,
+    /// Smallest / largest eigenvalue of the registration's scaled information (0 when no
+    /// registration ran): near 0 means some direction is unconstrained.
+    pub condition_ratio: f64,
     /// Flags.
     pub flags: FrameFlags,
     /// Stage timings.
@@ -334,13 +337,14 @@ impl StereoOdometry {
                 prediction,
                 &cloud,
                 registration_points,
-                (0.0, 0.0, 0),
+                (0.0, 0.0, 0, 0.0),
                 flags,
                 start,
                 (t_disparity, t_cloud, t_cloud),
             ));
         }
         let source = PreparedCloud::new(&down, &self.prepare_settings(voxel_m))?;
+        let mut condition_ratio = 0.0;
         let (pose, fitness, rmse_m, iterations, registration) = match &self.target {
             None => (Isometry3::identity(), 1.0, 0.0, 0, None),
             Some(target) => {
@@ -348,6 +352,7 @@ impl StereoOdometry {
                 let reg =
                     slam_icp::register_with_workspace(&source, target, &prediction, &settings, &mut self.workspace)?;
                 flags.degenerate = reg.degenerate;
+                condition_ratio = reg.condition_ratio;
                 flags.low_fitness = reg.low_fitness;
                 let plausible = (prediction.inverse() * reg.T_target_source).translation.vector.norm()
                     < 10.0 * f64::from(voxel_m) + 2.0 * self.velocity.translation.vector.norm();
@@ -379,7 +384,7 @@ impl StereoOdometry {
             pose,
             &cloud,
             registration_points,
-            (fitness, rmse_m, iterations),
+            (fitness, rmse_m, iterations, condition_ratio),
             flags,
             start,
             (t_disparity, t_cloud, t_registration),
@@ -394,7 +399,7 @@ impl StereoOdometry {
         pose: Isometry3<f64>,
         cloud: &PointCloud,
         registration_points: usize,
-        (fitness, rmse_m, iterations): (f64, f64, usize),
+        (fitness, rmse_m, iterations, condition_ratio): (f64, f64, usize, f64),
         flags: FrameFlags,
         start: Instant,
         (t_disparity, t_cloud, t_registration): (Duration, Duration, Duration),
@@ -426,6 +431,7 @@ impl StereoOdometry {
             fitness,
             rmse_m,
             iterations,
+            condition_ratio,
             flags,
             timings: StageTimings {
                 disparity_ms: ms(t_disparity),
