@@ -24,6 +24,8 @@ enum Command {
     Eval(commands::eval::EvalArgs),
     /// Disparity of one rectified pair (false-colour PNG, optional PFM and metrics).
     Disparity(commands::disparity::DisparityArgs),
+    /// A coloured point cloud from a stereo pair or a depth image (PLY, PCD or XYZ).
+    Cloud(commands::cloud::CloudArgs),
     /// Align one point cloud onto another (ICP, point-to-plane, GICP).
     Register(commands::register::RegisterArgs),
     /// Re-record any stereo source as a ROS 2 bag (MCAP) that Foxglove and ROS tools open.
@@ -41,13 +43,31 @@ fn main() -> std::process::ExitCode {
         Command::Info(args) => commands::info::run(args),
         Command::Disparity(args) => commands::disparity::run(args),
         Command::Register(args) => commands::register::run(args),
+        Command::Cloud(args) => commands::cloud::run(args),
         Command::Record(args) => commands::record::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(err) => {
-            eprintln!("error: {err:#}");
+            eprintln!("error: {}", error_chain(&err));
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+/// The error and its causes on one line, leaving out causes whose text the message before
+/// already ends with (library errors often print their source themselves).
+fn error_chain(err: &anyhow::Error) -> String {
+    let mut message = String::new();
+    for cause in err.chain() {
+        let text = cause.to_string();
+        if message.ends_with(&text) {
+            continue;
+        }
+        if !message.is_empty() {
+            message.push_str(": ");
+        }
+        message.push_str(&text);
+    }
+    message
 }

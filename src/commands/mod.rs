@@ -1,5 +1,6 @@
 //! One module per subcommand.
 
+pub mod cloud;
 pub mod disparity;
 pub mod eval;
 pub mod info;
