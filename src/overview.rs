@@ -13,15 +13,20 @@ const BACKGROUND: Rgb<u8> = Rgb([255, 255, 255]);
 const ESTIMATE: Rgb<u8> = Rgb([220, 30, 30]);
 const GROUND_TRUTH: Rgb<u8> = Rgb([20, 160, 40]);
 
-/// Draws map points (their colours, darkened) seen from above — world x to the right, world
-/// z up the picture (y is down in camera frames) — with the estimated trajectory in red, the
-/// ground truth in green and a 1-2-5 scale bar.
+/// Draws the map points whose world y lies in `band_y_m` (y is down: the obstacles between
+/// floor and ceiling), in their colours, darkened, seen from above — world x to the right,
+/// world z up the picture — with the estimated trajectory in red, the ground truth in green and
+/// a 1-2-5 scale bar.
 pub fn write_overview(
     path: &Path,
     map: &PointCloud,
+    band_y_m: (f32, f32),
     estimate: &[Pose],
     ground_truth: Option<&[Pose]>,
 ) -> anyhow::Result<()> {
+    let keep: Vec<usize> =
+        (0..map.len()).filter(|&i| (band_y_m.0..=band_y_m.1).contains(&map.positions[i].y)).collect();
+    let map = &map.select(&keep)?;
     let xz = |p: &Pose| (p.translation.vector.x, p.translation.vector.z);
     let mut pts: Vec<(f64, f64)> = estimate.iter().map(xz).collect();
     pts.extend(ground_truth.unwrap_or(&[]).iter().map(xz));
@@ -43,7 +48,10 @@ pub fn write_overview(
     for (i, p) in map.positions.iter().enumerate() {
         let (u, v) = to_px(f64::from(p.x), f64::from(p.z));
         let c = colours.and_then(|c| c.get(i)).copied().unwrap_or([90, 90, 90]);
-        put(&mut img, u, v, Rgb([c[0] / 4 * 3, c[1] / 4 * 3, c[2] / 4 * 3]));
+        let dark = Rgb([c[0] / 3 * 2, c[1] / 3 * 2, c[2] / 3 * 2]);
+        for (du, dv) in [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)] {
+            put(&mut img, u + du, v + dv, dark);
+        }
     }
     if let Some(gt) = ground_truth {
         polyline(&mut img, &gt.iter().map(|p| to_px(xz(p).0, xz(p).1)).collect::<Vec<_>>(), GROUND_TRUTH);

@@ -141,7 +141,14 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         let first = idx.first().and_then(|&i| gt.get(i)).map(|p| p.inverse()).unwrap_or_else(Pose::identity);
         idx.iter().filter_map(|&i| gt.get(i)).map(|p| first * p).collect()
     });
-    crate::overview::write_overview(&args.out.join("overview.png"), &map_cloud, &traj.poses, gt_rel.as_deref())?;
+    let band = occupancy_settings(odometry.voxel_m());
+    crate::overview::write_overview(
+        &args.out.join("overview.png"),
+        &map_cloud,
+        (band.min_y_m as f32, band.max_y_m as f32),
+        &traj.poses,
+        gt_rel.as_deref(),
+    )?;
     let map_ms = map_start.elapsed().as_secs_f64() * 1e3;
 
     let metrics = match &gt_rel {
