@@ -95,3 +95,27 @@ fn a_missing_right_image_is_skipped_and_reported() {
     assert!(skipped[0].as_str().unwrap().contains("000003.png"));
     assert_eq!(Trajectory::read_tum(&out.join("trajectory.txt")).unwrap().len(), 5);
 }
+
+#[test]
+fn loop_closure_on_the_circle_preset_cuts_the_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let (with, without) = (dir.path().join("loops"), dir.path().join("odometry"));
+    let common = ["run", "sim:circle", "--width", "320", "--height", "240", "--json", "--out"];
+    let mut a: Vec<&str> = common.to_vec();
+    a.push(with.to_str().unwrap());
+    let mut b: Vec<&str> = common.to_vec();
+    b.extend([without.to_str().unwrap(), "--no-loop-closure"]);
+    let (closed, open) = (run(&a), run(&b));
+    let loops = closed["loop_closures"].as_array().unwrap().len();
+    let ate_closed = metric(&closed, &["ate", "translation_m", "rmse"]);
+    let ate_open = metric(&open, &["ate", "translation_m", "rmse"]);
+    let rot_closed = metric(&closed, &["final_pose", "rotation_deg"]);
+    let rot_open = metric(&open, &["final_pose", "rotation_deg"]);
+    eprintln!(
+        "circle: {loops} loops, ATE {ate_closed:.3} m vs {ate_open:.3} m, final rotation {rot_closed:.2} vs {rot_open:.2} deg"
+    );
+    assert!(loops >= 3, "only {loops} loop closures accepted");
+    assert!(ate_closed < 0.5 * ate_open, "loop closure ATE {ate_closed} vs odometry {ate_open}");
+    assert!(rot_closed < 0.5 * rot_open, "final rotation {rot_closed} vs {rot_open} deg");
+    assert!(open["loop_closures"].as_array().unwrap().is_empty());
+}

@@ -35,16 +35,25 @@ pub fn voxel_from_depth(cloud: &PointCloud) -> f32 {
     median_depth(cloud).map_or(0.1, |m| (m / 60.0).clamp(0.02, 1.0))
 }
 
-/// The keyframe nearest to `current` (by position) among those at least `min_gap` keyframes
-/// older and within `radius_m`.
-pub fn nearest_candidate(keyframes: &[Keyframe], current: usize, min_gap: usize, radius_m: f64) -> Option<usize> {
-    let here = keyframes.get(current)?.T_world_keyframe.translation.vector;
-    keyframes
+/// Up to `max` keyframes nearest to `current` (by position, nearest first) among those at
+/// least `min_gap` keyframes older and within `radius_m`.
+pub fn nearest_candidates(
+    keyframes: &[Keyframe],
+    current: usize,
+    min_gap: usize,
+    radius_m: f64,
+    max: usize,
+) -> Vec<usize> {
+    let Some(here) = keyframes.get(current).map(|k| k.T_world_keyframe.translation.vector) else {
+        return Vec::new();
+    };
+    let mut near: Vec<(usize, f64)> = keyframes
         .iter()
         .enumerate()
         .filter(|(i, _)| i + min_gap.max(1) <= current)
         .map(|(i, kf)| (i, (kf.T_world_keyframe.translation.vector - here).norm()))
         .filter(|(_, d)| *d <= radius_m)
-        .min_by(|a, b| a.1.total_cmp(&b.1))
-        .map(|(i, _)| i)
+        .collect();
+    near.sort_by(|a, b| a.1.total_cmp(&b.1));
+    near.into_iter().take(max).map(|(i, _)| i).collect()
 }

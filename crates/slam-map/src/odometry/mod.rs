@@ -486,22 +486,36 @@ impl StereoOdometry {
         Ok(())
     }
 
-    /// Verifies the nearest old keyframe as a loop candidate and, when accepted, adds the edge
-    /// and optimises the graph.
+    /// Verifies the nearest old keyframes (up to three) as loop candidates and, when one is
+    /// accepted, adds the edge and optimises the graph.
     fn try_loop_closure(&mut self, voxel_m: f32) -> Result<bool> {
         let current = self.keyframes.len() - 1;
         let radius = self.settings.loop_radius_m.unwrap_or(25.0 * f64::from(voxel_m));
-        let Some(candidate) =
-            keyframes::nearest_candidate(&self.keyframes, current, self.settings.loop_min_keyframe_gap, radius)
-        else {
-            return Ok(false);
-        };
+        let candidates =
+            keyframes::nearest_candidates(&self.keyframes, current, self.settings.loop_min_keyframe_gap, radius, 3);
+        for candidate in candidates {
+            if let Some(reg) = self.verify_loop(candidate, current, radius, voxel_m)? {
+                self.close_loop(candidate, current, &reg, voxel_m)?;
+                return Ok(true);
+            }
+        }
+        Ok(false)
+    }
+
+    /// Registers keyframe `current` onto `candidate` (a coarse pass with a wide gate, then a
+    /// tight one to measure the fit); the registration when it passes every check.
+    fn verify_loop(
+        &mut self,
+        candidate: usize,
+        current: usize,
+        radius: f64,
+        voxel_m: f32,
+    ) -> Result<Option<Registration>> {
         let (old, cur) = (&self.keyframes[candidate], &self.keyframes[current]);
         let guess = old.T_world_keyframe.inverse() * cur.T_world_keyframe;
         let mut settings = self.registration_settings(voxel_m);
         settings.max_correspondence_m = (radius * 0.5).max(3.0 * f64::from(voxel_m));
         settings.max_iterations = 50;
-        // Coarse pass with a wide gate, then a tight one to measure the fit.
         let coarse =
             slam_icp::register_with_workspace(&cur.prepared, &old.prepared, &guess, &settings, &mut self.workspace)?;
         settings.max_correspondence_m = 2.0 * f64::from(voxel_m);
@@ -516,11 +530,13 @@ impl StereoOdometry {
             && !reg.degenerate
             && reg.fitness >= self.settings.loop_min_fitness
             && reg.rmse_m <= self.settings.loop_max_rmse_voxels * f64::from(voxel_m);
-        if !accepted {
-            return Ok(false);
-        }
-        let before = cur.T_world_keyframe;
-        let info = edge_information(&reg, f64::from(voxel_m) * 0.05);
+        Ok(accepted.then_some(reg))
+    }
+
+    /// Adds the verified loop edge, optimises the pose graph and moves the keyframes.
+    fn close_loop(&mut self, candidate: usize, current: usize, reg: &Registration, voxel_m: f32) -> Result<()> {
+        let before = self.keyframes[current].T_world_keyframe;
+        let info = edge_information(reg, f64::from(voxel_m) * 0.05);
         self.graph.add_edge(candidate, current, reg.T_target_source, info)?;
         self.graph.optimize(&PoseGraphSettings { huber_delta: Some(3.0), ..PoseGraphSettings::default() })?;
         for (kf, node) in self.keyframes.iter_mut().zip(self.graph.nodes()) {
@@ -534,7 +550,7 @@ impl StereoOdometry {
             rmse_m: reg.rmse_m,
             correction_m,
         });
-        Ok(true)
+        Ok(())
     }
 
     /// The global map: every keyframe cloud at its optimised pose, merged in a voxel map;
