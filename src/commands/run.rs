@@ -242,8 +242,7 @@ fn finish_bag(
         traj.timestamps_s.iter().copied().zip(traj.poses.iter().copied()).collect();
     let end = traj.timestamps_s.last().copied().unwrap_or(0.0);
     bag.write_path("/slam/path", end, "world", &stamped)?;
-    let points: Vec<[f32; 3]> = map.positions.iter().map(|p| [p.x, p.y, p.z]).collect();
-    bag.write_point_cloud("/slam/map", end, "world", &points, map.colors.as_deref())?;
+    bag.write_point_cloud("/slam/map", end, "world", &map.positions_as_arrays(), map.colors.as_deref())?;
     let cells: Vec<i8> = grid
         .cells
         .iter()
