@@ -566,3 +566,45 @@ impl StereoOdometry {
         Ok((map, cloud))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use slam_sim::{Preset, SimConfig};
+
+    /// Runs the first `frames` frames of a preset (`seed` picks the scene) at 320x240.
+    fn odometry_on(preset: Preset, seed: u64, frames: usize) -> StereoOdometry {
+        let config = SimConfig { width: 320, height: 240, seed, ..SimConfig::default() };
+        let seq = preset.sequence(&config).unwrap();
+        let settings = OdometrySettings { loop_closure: false, ..OdometrySettings::default() };
+        let mut odo = StereoOdometry::new(*seq.rig(), settings).unwrap();
+        for i in 0..frames {
+            odo.process(&seq.frame(i).unwrap().into_stereo_frame().unwrap()).unwrap();
+        }
+        odo
+    }
+
+    #[test]
+    fn loop_verification_accepts_the_same_place_and_rejects_a_look_alike() {
+        // Circle frames 0 and 90 share a pose: keyframe 0 of one run against the first keyframe
+        // of a run started at the same pose in the same scene must verify ...
+        let mut same = odometry_on(Preset::Circle, 42, 1);
+        let voxel = same.voxel_m().unwrap();
+        let other_scene = odometry_on(Preset::Circle, 7, 1);
+        let twin = odometry_on(Preset::Circle, 42, 1);
+        let mut twin_kf = twin.keyframes.into_iter().next().unwrap();
+        // Pretend the twin was reached after a lap with 5 cm / 2 deg of drift.
+        let drift = Isometry3::new(nalgebra::Vector3::new(0.05, 0.0, -0.03), nalgebra::Vector3::new(0.0, 0.035, 0.0));
+        twin_kf.T_world_keyframe = drift;
+        same.keyframes.push(twin_kf);
+        let radius = 25.0 * f64::from(voxel);
+        let reg = same.verify_loop(0, 1, radius, voxel).unwrap().expect("the same place verifies");
+        assert!(reg.T_target_source.translation.vector.norm() < 0.02, "{}", reg.T_target_source);
+        // ... while a similar-looking room of another seed (same layout rules and textures
+        // style, other furniture and colours) at the same nominal pose must not.
+        let mut look_alike = other_scene.keyframes.into_iter().next().unwrap();
+        look_alike.T_world_keyframe = drift;
+        same.keyframes[1] = look_alike;
+        assert!(same.verify_loop(0, 1, radius, voxel).unwrap().is_none(), "a different room was accepted as a loop");
+    }
+}
