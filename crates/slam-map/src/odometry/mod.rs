@@ -474,13 +474,12 @@ impl StereoOdometry {
     fn rebuild_local_map(&mut self, voxel_m: f32) -> Result<()> {
         let first = self.keyframes.len().saturating_sub(self.settings.local_map_keyframes.max(1));
         let mut merged = PointCloud::default();
+        merged.positions.reserve(self.keyframes[first..].iter().map(|kf| kf.cloud.len()).sum());
         for kf in &self.keyframes[first..] {
-            let mut c = kf.cloud.clone();
-            c.colors = None;
-            c.normals = None;
-            c.covariances = None;
-            c.transform(&kf.T_world_keyframe);
-            merged.positions.extend_from_slice(&c.positions);
+            // Positions only: the registration target needs no colours, and copying whole
+            // clouds just to move them would double the work.
+            let t: Isometry3<f32> = nalgebra::convert(kf.T_world_keyframe);
+            merged.positions.extend(kf.cloud.positions.iter().map(|p| t * p));
         }
         self.target = Some(PreparedCloud::named(&merged, &self.prepare_settings(voxel_m), "local map")?);
         Ok(())
