@@ -44,6 +44,10 @@ pub struct RunArgs {
     /// Ground-truth trajectory (TUM or KITTI) to evaluate against; default: the input's own.
     #[arg(long)]
     pub gt: Option<PathBuf>,
+    /// Also write every frame's cloud as registered (camera frame, before downsampling) to
+    /// this folder as `NNNNNN.ply`, e.g. to run another odometry on the same clouds.
+    #[arg(long)]
+    pub export_clouds: Option<PathBuf>,
     /// Also write the run as a ROS 2 bag (TF, poses, path, map cloud, occupancy grid, images).
     #[arg(long)]
     pub mcap: Option<PathBuf>,
@@ -96,6 +100,9 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         Some(path) => Some(slam_camera::bag::BagWriter::create(path)?),
         None => None,
     };
+    if let Some(dir) = &args.export_clouds {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
     let start = Instant::now();
     for item in source.by_ref() {
         let frame = match item {
@@ -107,6 +114,9 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
             }
         };
         let report = odometry.process(&frame).with_context(|| format!("frame {}", frame.index))?;
+        if let Some(dir) = &args.export_clouds {
+            slam_cloud::io::write_cloud(&dir.join(format!("{:06}.ply", frame.index)), odometry.last_cloud())?;
+        }
         if let Some(bag) = bag.as_mut() {
             let (t, pose) = (frame.timestamp_s, &report.T_world_camera);
             bag.write_tf("/tf", t, "world", "camera", pose)?;

@@ -122,6 +122,8 @@ pub struct StereoOdometry {
     velocity: Isometry3<f64>,
     graph: PoseGraph,
     loops: Vec<LoopClosure>,
+    /// The last frame's back-projected cloud (camera frame, before downsampling).
+    last_cloud: PointCloud,
 }
 
 /// Reorders a rotation-first 6x6 information into the pose graph's translation-first order.
@@ -178,6 +180,7 @@ impl StereoOdometry {
             velocity: Isometry3::identity(),
             graph: PoseGraph::new(),
             loops: Vec::new(),
+            last_cloud: PointCloud::default(),
         })
     }
 
@@ -209,6 +212,12 @@ impl StereoOdometry {
     /// The disparity of the last frame.
     pub fn last_disparity(&self) -> &DisparityImage {
         &self.disparity
+    }
+
+    /// The last frame's cloud as back-projected (camera frame, depth-limited, coloured, before
+    /// the registration voxel): what the odometry registered, for exporting or comparing.
+    pub fn last_cloud(&self) -> &PointCloud {
+        &self.last_cloud
     }
 
     /// Camera-to-world pose of every processed frame, with loop-closure corrections applied.
@@ -335,7 +344,7 @@ impl StereoOdometry {
             return Ok(self.finish_frame(
                 frame,
                 prediction,
-                &cloud,
+                cloud,
                 registration_points,
                 (0.0, 0.0, 0, 0.0),
                 flags,
@@ -382,7 +391,7 @@ impl StereoOdometry {
         Ok(self.finish_frame(
             frame,
             pose,
-            &cloud,
+            cloud,
             registration_points,
             (fitness, rmse_m, iterations, condition_ratio),
             flags,
@@ -397,7 +406,7 @@ impl StereoOdometry {
         &mut self,
         frame: &StereoFrame,
         pose: Isometry3<f64>,
-        cloud: &PointCloud,
+        cloud: PointCloud,
         registration_points: usize,
         (fitness, rmse_m, iterations, condition_ratio): (f64, f64, usize, f64),
         flags: FrameFlags,
@@ -420,13 +429,15 @@ impl StereoOdometry {
             let t_kf_frame = self.keyframes[kf_index].T_world_keyframe.inverse() * self.last_pose;
             self.frames.push((kf_index, t_kf_frame, frame.timestamp_s));
         }
+        let points = cloud.len();
+        self.last_cloud = cloud;
         let total = start.elapsed();
         let ms = |d: Duration| d.as_secs_f64() * 1e3;
         FrameReport {
             index: frame.index,
             timestamp_s: frame.timestamp_s,
             T_world_camera: self.last_pose,
-            points: cloud.len(),
+            points,
             registration_points,
             fitness,
             rmse_m,
