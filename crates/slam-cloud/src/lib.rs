@@ -6,6 +6,7 @@ pub mod eigen3;
 pub mod error;
 pub mod from_image;
 pub mod io;
+pub mod knn_tree;
 pub mod neighbours;
 pub mod normals;
 pub mod outliers;
@@ -17,6 +18,7 @@ pub mod voxel;
 pub use aabb::Aabb;
 pub use error::{Error, Result};
 pub use from_image::{DepthToCloud, DisparityToCloud, ImageToCloud, PinholeIntrinsics, from_depth, from_disparity};
+pub use knn_tree::{KnnBuffer, KnnTree};
 pub use neighbours::{Neighbour, NeighbourIndex};
 pub use normals::{estimate_covariances, estimate_covariances_with, estimate_normals, estimate_normals_with};
 pub use outliers::{

@@ -1,11 +1,12 @@
 //! k-nearest-neighbour and radius queries over a cloud's positions (a k-d tree).
 
-use std::num::NonZeroUsize;
+use std::sync::OnceLock;
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::Point3;
 
-use crate::error::{Error, Result};
+use crate::error::Result;
+use crate::knn_tree::{KnnBuffer, KnnTree};
 
 /// One neighbour found by a query.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -16,89 +17,105 @@ pub struct Neighbour {
     pub distance_sq_m2: f32,
 }
 
-/// A k-d tree over the finite points of a position list.
+/// Neighbour queries over the finite points of a position list.
 ///
-/// Non-finite positions are left out of the tree; every result indexes the original slice.
+/// k-NN queries go to a [`KnnTree`] (allocation-free, leaf-ordered); radius queries to a
+/// kiddo k-d tree, built on first use. Non-finite positions are left out; every result
+/// indexes the original slice.
 pub struct NeighbourIndex {
-    tree: ImmutableKdTree<f32, 3>,
-    /// Tree item -> original index.
-    original: Vec<u32>,
+    knn: KnnTree,
+    /// Finite points and their original indices, kept for the lazily built radius tree.
+    radius: OnceLock<std::result::Result<(ImmutableKdTree<f32, 3>, Vec<u32>), String>>,
+    positions: Vec<[f32; 3]>,
 }
 
 impl std::fmt::Debug for NeighbourIndex {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("NeighbourIndex").field("points", &self.original.len()).finish()
+        f.debug_struct("NeighbourIndex").field("points", &self.knn.len()).finish()
     }
 }
 
 impl NeighbourIndex {
-    /// Builds the tree over the finite points of `positions`.
+    /// Builds the index over the finite points of `positions`.
     ///
-    /// Fails with [`Error::EmptyCloud`] when no point is finite, and with
-    /// [`Error::InvalidParameter`] beyond `u32::MAX` points.
+    /// Fails with [`crate::Error::EmptyCloud`] when no point is finite, and with
+    /// [`crate::Error::InvalidParameter`] beyond `u32::MAX` points.
     pub fn build(positions: &[Point3<f32>]) -> Result<Self> {
-        if positions.len() >= u32::MAX as usize {
-            return Err(Error::invalid(format!("{} points exceed the k-d tree limit of 2^32 - 1", positions.len())));
-        }
-        let mut coords = Vec::with_capacity(positions.len());
-        let mut original = Vec::with_capacity(positions.len());
-        for (i, p) in positions.iter().enumerate() {
-            if p.coords.iter().all(|v| v.is_finite()) {
-                coords.push([p.x, p.y, p.z]);
-                original.push(i as u32);
-            }
-        }
-        if coords.is_empty() {
-            return Err(Error::EmptyCloud { what: "building a neighbour index".into() });
-        }
-        let tree = ImmutableKdTree::new_from_slice(&coords)
-            .map_err(|e| Error::invalid(format!("k-d tree construction failed: {e:?}")))?;
-        Ok(Self { tree, original })
+        let knn = KnnTree::build(positions)?;
+        Ok(Self { knn, radius: OnceLock::new(), positions: positions.iter().map(|p| [p.x, p.y, p.z]).collect() })
     }
 
     /// Number of indexed (finite) points.
     pub fn len(&self) -> usize {
-        self.original.len()
+        self.knn.len()
     }
 
     /// Whether the index holds no point (never true for a built index).
     pub fn is_empty(&self) -> bool {
-        self.original.is_empty()
+        self.knn.is_empty()
     }
 
-    fn orig(&self, item: u32) -> usize {
-        self.original.get(item as usize).map_or(usize::MAX, |&i| i as usize)
+    /// The k-NN tree behind the index.
+    pub fn knn_tree(&self) -> &KnnTree {
+        &self.knn
     }
 
     /// The `k` nearest indexed points to `query` (the query point itself included when it is
-    /// indexed), nearest first, written into `out` (cleared first).
-    pub fn knn_into(&self, query: &Point3<f32>, k: usize, out: &mut Vec<Neighbour>) {
-        out.clear();
-        let Some(k) = NonZeroUsize::new(k) else { return };
-        let q = [query.x, query.y, query.z];
-        let found = self.tree.query(&q).nearest_n::<SquaredEuclidean<f32>>(k).execute();
-        out.extend(found.iter().map(|r| Neighbour { index: self.orig(r.item), distance_sq_m2: r.distance }));
+    /// indexed), nearest first, written into `out` (cleared first); `buf` is reusable scratch.
+    pub fn knn_into(&self, query: &Point3<f32>, k: usize, buf: &mut KnnBuffer, out: &mut Vec<Neighbour>) {
+        self.knn.knn_into(query, k, buf, out);
     }
 
     /// The `k` nearest indexed points to `query`, nearest first.
     pub fn knn(&self, query: &Point3<f32>, k: usize) -> Vec<Neighbour> {
         let mut out = Vec::with_capacity(k);
-        self.knn_into(query, k, &mut out);
+        self.knn_into(query, k, &mut KnnBuffer::with_capacity(k), &mut out);
         out
+    }
+
+    /// Runs `f(index, neighbours)` on every indexed point with its `k` nearest neighbours, in
+    /// parallel and in cache-friendly order; results come back in input order, with
+    /// `missing` for non-finite points. See [`KnnTree::map_all`].
+    pub fn map_all<T, F>(&self, k: usize, missing: T, f: F) -> Vec<T>
+    where
+        T: Clone + Send + Sync,
+        F: Fn(usize, &[Neighbour]) -> T + Sync,
+    {
+        self.knn.map_all(self.positions.len(), k, missing, f)
+    }
+
+    fn radius_tree(&self) -> Option<&(ImmutableKdTree<f32, 3>, Vec<u32>)> {
+        self.radius
+            .get_or_init(|| {
+                let original = self.knn.leaf_order().to_vec();
+                let coords: Vec<[f32; 3]> =
+                    original.iter().map(|&i| self.positions.get(i as usize).copied().unwrap_or([0.0; 3])).collect();
+                ImmutableKdTree::new_from_slice(&coords).map(|t| (t, original)).map_err(|e| format!("{e:?}"))
+            })
+            .as_ref()
+            .ok()
     }
 
     /// Every indexed point within `radius_m` (inclusive) of `query`, in no particular order.
     pub fn within(&self, query: &Point3<f32>, radius_m: f32) -> Vec<Neighbour> {
+        let Some((tree, original)) = self.radius_tree() else { return Vec::new() };
         let q = [query.x, query.y, query.z];
-        let found = self.tree.query(&q).within::<SquaredEuclidean<f32>>(radius_m * radius_m).unsorted().execute();
-        found.iter().map(|r| Neighbour { index: self.orig(r.item), distance_sq_m2: r.distance }).collect()
+        let found = tree.query(&q).within::<SquaredEuclidean<f32>>(radius_m * radius_m).unsorted().execute();
+        found
+            .iter()
+            .map(|r| Neighbour {
+                index: original.get(r.item as usize).map_or(usize::MAX, |&i| i as usize),
+                distance_sq_m2: r.distance,
+            })
+            .collect()
     }
 
     /// How many indexed points lie within `radius_m` (inclusive) of `query`.
     pub fn count_within(&self, query: &Point3<f32>, radius_m: f32) -> usize {
+        let Some((tree, _)) = self.radius_tree() else { return 0 };
         let q = [query.x, query.y, query.z];
         let mut count = 0usize;
-        self.tree.query(&q).within::<SquaredEuclidean<f32>>(radius_m * radius_m).unsorted().visit(|_| count += 1);
+        tree.query(&q).within::<SquaredEuclidean<f32>>(radius_m * radius_m).unsorted().visit(|_| count += 1);
         count
     }
 }

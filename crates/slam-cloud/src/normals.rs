@@ -1,7 +1,6 @@
 //! Per-point covariances and normals from the k nearest neighbours (PCA), in parallel.
 
 use nalgebra::{Matrix3, Point3, Vector3};
-use rayon::prelude::*;
 
 use crate::eigen3::{symmetric_eigenvalues, symmetric_eigenvector};
 use crate::error::{Error, Result};
@@ -11,31 +10,38 @@ use crate::point_cloud::PointCloud;
 /// Fewest neighbours (the point included) that define a plane.
 const MIN_NEIGHBOURS: usize = 3;
 
-/// Mean and covariance (divided by the count, metres squared) of the neighbours; `None` below three.
+/// Mean and covariance (divided by the count, metres squared) of the neighbours; `None` below
+/// three. One pass, accumulated relative to the first neighbour so f32 sums stay exact enough
+/// far from the origin.
 fn neighbourhood_stats(positions: &[Point3<f32>], nbrs: &[Neighbour]) -> Option<(Vector3<f64>, Matrix3<f64>)> {
     if nbrs.len() < MIN_NEIGHBOURS {
         return None;
     }
-    let mut mean = Vector3::<f64>::zeros();
-    let mut n = 0.0;
-    for nb in nbrs {
-        if let Some(p) = positions.get(nb.index) {
-            mean += p.coords.cast::<f64>();
-            n += 1.0;
-        }
+    let origin = positions.get(nbrs.first()?.index)?.coords;
+    let (mut s1, mut s2) = ([0.0f32; 3], [0.0f32; 6]);
+    let mut n = 0usize;
+    for p in nbrs.iter().filter_map(|nb| positions.get(nb.index)) {
+        let d = [p.x - origin.x, p.y - origin.y, p.z - origin.z];
+        s1[0] += d[0];
+        s1[1] += d[1];
+        s1[2] += d[2];
+        s2[0] += d[0] * d[0];
+        s2[1] += d[0] * d[1];
+        s2[2] += d[0] * d[2];
+        s2[3] += d[1] * d[1];
+        s2[4] += d[1] * d[2];
+        s2[5] += d[2] * d[2];
+        n += 1;
     }
-    if n < MIN_NEIGHBOURS as f64 {
+    if n < MIN_NEIGHBOURS {
         return None;
     }
-    mean /= n;
-    let mut cov = Matrix3::<f64>::zeros();
-    for nb in nbrs {
-        if let Some(p) = positions.get(nb.index) {
-            let d = p.coords.cast::<f64>() - mean;
-            cov += d * d.transpose();
-        }
-    }
-    Some((mean, cov / n))
+    let inv = 1.0 / n as f64;
+    let m = Vector3::new(f64::from(s1[0]) * inv, f64::from(s1[1]) * inv, f64::from(s1[2]) * inv);
+    let c = |i: usize, a: usize, b: usize| f64::from(s2[i]) * inv - m[a] * m[b];
+    let (xx, xy, xz, yy, yz, zz) = (c(0, 0, 0), c(1, 0, 1), c(2, 0, 2), c(3, 1, 1), c(4, 1, 2), c(5, 2, 2));
+    let cov = Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz);
+    Some((m + origin.cast::<f64>(), cov))
 }
 
 fn check_k(cloud: &PointCloud, k: usize, what: &str) -> Result<()> {
@@ -51,30 +57,14 @@ fn check_k(cloud: &PointCloud, k: usize, what: &str) -> Result<()> {
     Ok(())
 }
 
-/// Runs `f` on every point with its k nearest neighbours (rayon, one scratch buffer per task).
+/// Runs `f` on every point with its k nearest neighbours (rayon, in the index's leaf order).
 fn for_each_neighbourhood<T: Clone + Send + Sync>(
-    cloud: &PointCloud,
     index: &NeighbourIndex,
     k: usize,
     invalid: T,
     f: impl Fn(usize, &[Neighbour]) -> T + Sync,
 ) -> Vec<T> {
-    cloud
-        .positions
-        .par_iter()
-        .enumerate()
-        .with_min_len(256)
-        .map_init(
-            || Vec::with_capacity(k),
-            |buf, (i, p)| {
-                if !p.coords.iter().all(|v| v.is_finite()) {
-                    return invalid.clone();
-                }
-                index.knn_into(p, k, buf);
-                f(i, buf)
-            },
-        )
-        .collect()
+    index.map_all(k, invalid, f)
 }
 
 /// Sets `cloud.covariances` to the covariance of each point's `k` nearest neighbours (the
@@ -91,7 +81,7 @@ pub fn estimate_covariances(cloud: &mut PointCloud, k: usize) -> Result<()> {
 pub fn estimate_covariances_with(cloud: &mut PointCloud, index: &NeighbourIndex, k: usize) -> Result<()> {
     check_k(cloud, k, "estimate_covariances")?;
     let positions = &cloud.positions;
-    let covs = for_each_neighbourhood(cloud, index, k, Matrix3::zeros(), |_, nbrs| {
+    let covs = for_each_neighbourhood(index, k, Matrix3::zeros(), |_, nbrs| {
         neighbourhood_stats(positions, nbrs).map_or(Matrix3::zeros(), |(_, c)| c.cast::<f32>())
     });
     cloud.covariances = Some(covs);
@@ -117,7 +107,7 @@ pub fn estimate_normals_with(
 ) -> Result<()> {
     check_k(cloud, k, "estimate_normals")?;
     let positions = &cloud.positions;
-    let normals = for_each_neighbourhood(cloud, index, k, Vector3::zeros(), |i, nbrs| {
+    let normals = for_each_neighbourhood(index, k, Vector3::zeros(), |i, nbrs| {
         let Some((_, cov)) = neighbourhood_stats(positions, nbrs) else { return Vector3::zeros() };
         let lambda = symmetric_eigenvalues(&cov)[0];
         let n = symmetric_eigenvector(&cov, lambda).cast::<f32>();

@@ -3,7 +3,7 @@
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::neighbours::{Neighbour, NeighbourIndex};
+use crate::neighbours::NeighbourIndex;
 use crate::point_cloud::PointCloud;
 
 /// Indices of the points to keep under the statistical test: for each point the mean
@@ -21,27 +21,14 @@ pub fn statistical_outlier_indices(cloud: &PointCloud, k: usize, std_ratio: f32)
         return Ok(Vec::new());
     }
     let index = NeighbourIndex::build(&cloud.positions)?;
-    let mean_dist: Vec<f32> = cloud
-        .positions
-        .par_iter()
-        .enumerate()
-        .with_min_len(256)
-        .map_init(
-            || Vec::<Neighbour>::with_capacity(k + 1),
-            |buf, (i, p)| {
-                if !p.coords.iter().all(|v| v.is_finite()) {
-                    return f32::NAN;
-                }
-                index.knn_into(p, k + 1, buf);
-                let (sum, n) = buf
-                    .iter()
-                    .filter(|nb| nb.index != i)
-                    .take(k)
-                    .fold((0.0f64, 0usize), |(s, n), nb| (s + f64::from(nb.distance_sq_m2.sqrt()), n + 1));
-                if n == 0 { f32::NAN } else { (sum / n as f64) as f32 }
-            },
-        )
-        .collect();
+    let mean_dist: Vec<f32> = index.map_all(k + 1, f32::NAN, |i, nbrs| {
+        let (sum, n) = nbrs
+            .iter()
+            .filter(|nb| nb.index != i)
+            .take(k)
+            .fold((0.0f64, 0usize), |(s, n), nb| (s + f64::from(nb.distance_sq_m2.sqrt()), n + 1));
+        if n == 0 { f32::NAN } else { (sum / n as f64) as f32 }
+    });
     let finite: Vec<f64> = mean_dist.iter().filter(|d| d.is_finite()).map(|&d| f64::from(d)).collect();
     if finite.is_empty() {
         return Ok(Vec::new());

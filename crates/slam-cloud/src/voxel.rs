@@ -20,34 +20,63 @@ pub enum VoxelMode {
 const MAX_VOXELS_PER_AXIS: i64 = 1 << 21;
 const EMPTY: u64 = u64::MAX;
 
-/// Open-addressing hash map from packed voxel key to voxel id (linear probing).
+/// Open-addressing hash map from packed voxel key to voxel id (linear probing); a slot
+/// holds key and id together so a probe touches one cache line.
 pub(crate) struct VoxelTable {
-    keys: Vec<u64>,
-    ids: Vec<u32>,
+    slots: Vec<(u64, u32)>,
+    len: usize,
     shift: u32,
     mask: usize,
 }
 
 impl VoxelTable {
-    /// A table for up to `n` distinct keys (load factor <= 0.5).
+    /// A table sized for about `n` distinct keys; it grows (load factor <= 0.5) as needed.
     pub(crate) fn with_capacity(n: usize) -> Self {
-        let cap = (2 * n.max(8)).next_power_of_two();
-        Self { keys: vec![EMPTY; cap], ids: vec![0; cap], shift: 64 - cap.trailing_zeros(), mask: cap - 1 }
+        Self::with_slots((2 * n.max(512)).next_power_of_two())
+    }
+
+    fn with_slots(cap: usize) -> Self {
+        Self { slots: vec![(EMPTY, 0); cap], len: 0, shift: 64 - cap.trailing_zeros(), mask: cap - 1 }
+    }
+
+    #[inline]
+    fn home(&self, key: u64) -> usize {
+        (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> self.shift) as usize
+    }
+
+    /// Doubles the slot count and reinserts every key.
+    fn grow(&mut self) {
+        let old = std::mem::take(&mut self.slots);
+        *self = Self::with_slots(2 * old.len());
+        for (key, id) in old.into_iter().filter(|e| e.0 != EMPTY) {
+            let mut slot = self.home(key);
+            while let Some(entry) = self.slots.get_mut(slot & self.mask) {
+                if entry.0 == EMPTY {
+                    *entry = (key, id);
+                    break;
+                }
+                slot += 1;
+            }
+            self.len += 1;
+        }
     }
 
     /// The id stored for `key`, or `new_id` after inserting it; the flag says whether it was inserted.
     #[inline]
     pub(crate) fn get_or_insert(&mut self, key: u64, new_id: u32) -> (u32, bool) {
-        let mut slot = (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> self.shift) as usize;
+        let mut slot = self.home(key);
         loop {
             slot &= self.mask;
-            let k = self.keys[slot];
-            if k == key {
-                return (self.ids[slot], false);
+            let Some(entry) = self.slots.get_mut(slot) else { return (new_id, false) };
+            if entry.0 == key {
+                return (entry.1, false);
             }
-            if k == EMPTY {
-                self.keys[slot] = key;
-                self.ids[slot] = new_id;
+            if entry.0 == EMPTY {
+                *entry = (key, new_id);
+                self.len += 1;
+                if 2 * self.len > self.slots.len() {
+                    self.grow();
+                }
                 return (new_id, true);
             }
             slot += 1;
@@ -94,11 +123,18 @@ impl VoxelKeyer {
             return None;
         }
         let c = |v: f32, o: i64| -> u64 {
-            let i = (v * self.inv_voxel).floor() as i64 - o;
+            let i = floor_i64(v * self.inv_voxel) - o;
             i.clamp(0, MAX_VOXELS_PER_AXIS - 1) as u64
         };
         Some(c(p.x, self.origin[0]) << 42 | c(p.y, self.origin[1]) << 21 | c(p.z, self.origin[2]))
     }
+}
+
+/// `x.floor() as i64` without the libm call (`floor` is not an instruction before SSE4.1).
+#[inline]
+fn floor_i64(x: f32) -> i64 {
+    let t = x as i64;
+    t - i64::from((t as f32) > x)
 }
 
 /// For each point, the id (0-based, in order of first appearance) of its voxel; `u32::MAX` for
@@ -107,17 +143,21 @@ pub(crate) fn voxel_ids(positions: &[Point3<f32>], voxel_m: f32) -> Result<(Vec<
     let Some(keyer) = VoxelKeyer::new(positions, voxel_m)? else {
         return Ok((vec![u32::MAX; positions.len()], 0));
     };
-    let mut table = VoxelTable::with_capacity(positions.len());
+    // A table sized for the worst case (one voxel per point) would not fit in cache; start
+    // smaller and grow. Consecutive points of a scan mostly share a voxel: skip the lookup then.
+    let mut table = VoxelTable::with_capacity(positions.len() / 8);
     let mut next = 0u32;
+    let (mut last_key, mut last_id) = (EMPTY, u32::MAX);
     let ids = positions
         .iter()
-        .map(|p| match keyer.key(p) {
-            Some(key) => {
+        .map(|p| {
+            let Some(key) = keyer.key(p) else { return u32::MAX };
+            if key != last_key {
                 let (id, inserted) = table.get_or_insert(key, next);
                 next += u32::from(inserted);
-                id
+                (last_key, last_id) = (key, id);
             }
-            None => u32::MAX,
+            last_id
         })
         .collect();
     Ok((ids, next as usize))

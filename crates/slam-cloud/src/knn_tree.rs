@@ -1,0 +1,442 @@
+//! An allocation-free k-nearest-neighbour search tree for small k (normals, covariances,
+//! outlier statistics).
+//!
+//! kiddo answers 1-NN queries fast, but its k-NN path collects into a fresh vector per query
+//! and measured about 6x its 1-NN cost for k = 10. This tree is specialised for the
+//! "k neighbours of every point" workload instead: points are stored contiguously in leaf
+//! order (a leaf is one cache-friendly run), leaves hold up to [`LEAF_SIZE`] points, the
+//! search keeps the k best in a caller-owned sorted buffer and prunes with the incremental
+//! squared distance to each cell, and whole-cloud queries walk the points in leaf order so
+//! that consecutive queries touch the same memory.
+
+use nalgebra::Point3;
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::neighbours::Neighbour;
+
+/// Most points in one leaf.
+pub const LEAF_SIZE: usize = 12;
+
+/// Subtrees with more points than this are built on two rayon tasks.
+const PARALLEL_BUILD_MIN: usize = 16_384;
+
+/// Whole-cloud queries are split into rayon tasks of at least this many points.
+const QUERY_CHUNK: usize = 512;
+
+/// One node: a split (`axis` < 3, children `left`/`right`) or a leaf (`axis == LEAF`,
+/// points `left..right` of the leaf-ordered arrays).
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    split: f32,
+    axis: u8,
+    left: u32,
+    right: u32,
+}
+
+const LEAF: u8 = 3;
+
+/// A static k-d tree over the finite points of a position list.
+#[derive(Debug, Clone)]
+pub struct KnnTree {
+    /// Points in leaf order.
+    points: Vec<[f32; 3]>,
+    /// The same points as separate coordinate arrays (leaf scans vectorise over them).
+    xs: Vec<f32>,
+    ys: Vec<f32>,
+    zs: Vec<f32>,
+    /// Leaf order -> index in the input slice.
+    original: Vec<u32>,
+    /// Nodes; the root is node 0.
+    nodes: Vec<Node>,
+}
+
+/// The k best candidates of one query (a reusable buffer): a binary max-heap of k slots
+/// during the search (unfilled slots hold infinity, so the worst is always the root), sorted
+/// nearest first when the search ends.
+#[derive(Debug, Clone, Default)]
+pub struct KnnBuffer {
+    /// Squared distances (heap order during a search, ascending after it).
+    dist: Vec<f32>,
+    /// Leaf-order indices matching `dist`.
+    item: Vec<u32>,
+    /// Sorting scratch.
+    sorted: Vec<(f32, u32)>,
+    /// Heap size of the current query.
+    k: usize,
+}
+
+impl KnnBuffer {
+    /// An empty buffer for queries of up to `k` neighbours (grows if a query asks more).
+    pub fn with_capacity(k: usize) -> Self {
+        Self { dist: Vec::with_capacity(k + 1), item: Vec::with_capacity(k + 1), sorted: Vec::with_capacity(k), k }
+    }
+
+    fn reset(&mut self, k: usize) {
+        self.k = k;
+        self.dist.clear();
+        self.dist.resize(k, f32::INFINITY);
+        // One sentinel slot past the heap: a right child there is never the larger one.
+        self.dist.push(f32::NEG_INFINITY);
+        self.item.clear();
+        self.item.resize(k + 1, u32::MAX);
+    }
+
+    /// Squared distance a candidate must beat (infinite until k are found).
+    #[inline]
+    fn worst(&self) -> f32 {
+        self.dist.first().copied().unwrap_or(f32::NEG_INFINITY)
+    }
+
+    /// Replaces the current worst by a candidate known to beat it (sift down; the child
+    /// choice is branch-free thanks to the sentinel slot).
+    #[inline]
+    fn insert(&mut self, d: f32, item: u32) {
+        let n = self.k;
+        let (dist, items) = (&mut self.dist[..], &mut self.item[..]);
+        let mut i = 0;
+        let mut left = 1;
+        while left < n {
+            let (Some(&l), Some(&r)) = (dist.get(left), dist.get(left + 1)) else { break };
+            let child = left + usize::from(r > l);
+            let c = if r > l { r } else { l };
+            if c <= d {
+                break;
+            }
+            dist[i] = c;
+            items[i] = items[child];
+            i = child;
+            left = 2 * i + 1;
+        }
+        if let (Some(slot_d), Some(slot_i)) = (dist.get_mut(i), items.get_mut(i)) {
+            *slot_d = d;
+            *slot_i = item;
+        }
+    }
+
+    /// The found candidates in heap order (unfilled slots dropped).
+    fn unsorted(&self) -> impl Iterator<Item = (f32, u32)> + '_ {
+        self.dist.iter().copied().zip(self.item.iter().copied()).take(self.k).filter(|&(_, i)| i != u32::MAX)
+    }
+
+    /// Sorts the found candidates nearest first (drops unfilled slots).
+    fn finish(&mut self) {
+        self.sorted.clear();
+        let found = self.dist.iter().copied().zip(self.item.iter().copied()).take(self.k);
+        self.sorted.extend(found.filter(|&(_, i)| i != u32::MAX));
+        self.sorted.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+    }
+
+    /// The found (squared distance, leaf-order index) pairs, nearest first.
+    fn found(&self) -> impl Iterator<Item = (f32, u32)> + '_ {
+        self.sorted.iter().copied()
+    }
+}
+
+impl KnnTree {
+    /// Builds the tree over the finite points of `positions` (in parallel for large inputs).
+    ///
+    /// Fails with [`Error::EmptyCloud`] when no point is finite, and with
+    /// [`Error::InvalidParameter`] beyond `u32::MAX - 1` points.
+    pub fn build(positions: &[Point3<f32>]) -> Result<Self> {
+        if positions.len() >= u32::MAX as usize {
+            return Err(Error::invalid(format!("{} points exceed the k-d tree limit of 2^32 - 1", positions.len())));
+        }
+        let mut items: Vec<([f32; 3], u32)> = positions
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| p.coords.iter().all(|v| v.is_finite()))
+            .map(|(i, p)| ([p.x, p.y, p.z], i as u32))
+            .collect();
+        if items.is_empty() {
+            return Err(Error::EmptyCloud { what: "building a k-NN tree".into() });
+        }
+        let nodes = build_subtree(&mut items, 0);
+        let points: Vec<[f32; 3]> = items.iter().map(|it| it.0).collect();
+        let order: Vec<u32> = items.iter().map(|it| it.1).collect();
+        let (xs, ys, zs) = (
+            points.iter().map(|p| p[0]).collect(),
+            points.iter().map(|p| p[1]).collect(),
+            points.iter().map(|p| p[2]).collect(),
+        );
+        Ok(Self { points, xs, ys, zs, original: order, nodes })
+    }
+
+    /// Number of indexed (finite) points.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Whether the tree holds no point (never true for a built tree).
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// The indexed points' input indices, in the tree's (leaf) order.
+    pub fn leaf_order(&self) -> &[u32] {
+        &self.original
+    }
+
+    /// Fills `buf` with the `k` nearest indexed points to `query`, nearest first.
+    pub fn search(&self, query: [f32; 3], k: usize, buf: &mut KnnBuffer) {
+        self.search_unsorted(query, k, buf);
+        buf.finish();
+    }
+
+    /// Like [`Self::search`] but leaves the candidates in heap order (no final sort).
+    fn search_unsorted(&self, query: [f32; 3], k: usize, buf: &mut KnnBuffer) {
+        buf.reset(k);
+        if k > 0 {
+            self.search_from(0, query, 0.0, [0.0; 3], buf);
+        }
+    }
+
+    /// The `k` nearest indexed points to `query` (the query itself included when indexed),
+    /// nearest first, written into `out` (cleared first); indices refer to the input slice.
+    pub fn knn_into(&self, query: &Point3<f32>, k: usize, buf: &mut KnnBuffer, out: &mut Vec<Neighbour>) {
+        self.search([query.x, query.y, query.z], k, buf);
+        out.clear();
+        out.extend(buf.found().map(|(d, i)| Neighbour { index: self.input_index(i), distance_sq_m2: d }));
+    }
+
+    #[inline]
+    fn input_index(&self, leaf_index: u32) -> usize {
+        self.original.get(leaf_index as usize).map_or(usize::MAX, |&i| i as usize)
+    }
+
+    /// Runs `f(input_index, neighbours)` for every indexed point with its `k` nearest
+    /// neighbours (itself included, in no particular order), walking the points in leaf order on rayon, and returns
+    /// the results in input order; points left out of the tree (non-finite) get `missing`.
+    /// `input_len` is the length of the slice the tree was built from.
+    pub fn map_all<T, F>(&self, input_len: usize, k: usize, missing: T, f: F) -> Vec<T>
+    where
+        T: Clone + Send + Sync,
+        F: Fn(usize, &[Neighbour]) -> T + Sync,
+    {
+        let in_leaf_order: Vec<T> = self
+            .points
+            .par_chunks(QUERY_CHUNK)
+            .enumerate()
+            .flat_map_iter(|(chunk, pts)| {
+                let mut buf = KnnBuffer::with_capacity(k);
+                let mut nbrs = Vec::with_capacity(k);
+                let base = chunk * QUERY_CHUNK;
+                let f = &f;
+                pts.iter().enumerate().map(move |(j, &q)| {
+                    self.search_unsorted(q, k, &mut buf);
+                    nbrs.clear();
+                    nbrs.extend(
+                        buf.unsorted().map(|(d, i)| Neighbour { index: self.input_index(i), distance_sq_m2: d }),
+                    );
+                    f(self.input_index((base + j) as u32), &nbrs)
+                })
+            })
+            .collect();
+        let mut out = vec![missing; input_len];
+        for (value, &i) in in_leaf_order.into_iter().zip(&self.original) {
+            if let Some(slot) = out.get_mut(i as usize) {
+                *slot = value;
+            }
+        }
+        out
+    }
+
+    /// Offers the points of leaf `n` to the buffer.
+    #[inline]
+    fn scan_leaf(&self, n: Node, q: [f32; 3], buf: &mut KnnBuffer) {
+        let (start, end) = (n.left as usize, n.right as usize);
+        let (Some(xs), Some(ys), Some(zs)) =
+            (self.xs.get(start..end), self.ys.get(start..end), self.zs.get(start..end))
+        else {
+            return;
+        };
+        let mut dist = [f32::INFINITY; LEAF_SIZE];
+        for (((d, &x), &y), &z) in dist.iter_mut().zip(xs).zip(ys).zip(zs) {
+            let (dx, dy, dz) = (x - q[0], y - q[1], z - q[2]);
+            *d = dx * dx + dy * dy + dz * dz;
+        }
+        let mut worst = buf.worst();
+        for (j, &d) in dist.iter().enumerate() {
+            if d < worst {
+                buf.insert(d, (start + j) as u32);
+                worst = buf.worst();
+            }
+        }
+    }
+
+    /// Depth-first search below `node` (at squared distance `min_dist` from the query, with
+    /// per-axis `offsets` to the cell), nearer child first, with an explicit stack.
+    fn search_from(&self, node: u32, q: [f32; 3], min_dist: f32, offsets: [f32; 3], buf: &mut KnnBuffer) {
+        const STACK: usize = 48;
+        let mut stack = [(0u32, 0.0f32, [0.0f32; 3]); STACK];
+        let mut depth = 0usize;
+        let (mut node, mut min_dist, mut offsets) = (node, min_dist, offsets);
+        loop {
+            // Descend to a leaf, deferring the far children.
+            while let Some(&n) = self.nodes.get(node as usize) {
+                if n.axis == LEAF {
+                    self.scan_leaf(n, q, buf);
+                    break;
+                }
+                let axis = usize::from(n.axis);
+                let diff = q[axis] - n.split;
+                let (near, far) = if diff < 0.0 { (n.left, n.right) } else { (n.right, n.left) };
+                // Squared distance from the query to the far cell: replace this axis' offset.
+                let old = offsets[axis];
+                let far_dist = min_dist - old * old + diff * diff;
+                if far_dist < buf.worst() {
+                    let mut far_offsets = offsets;
+                    far_offsets[axis] = diff;
+                    match stack.get_mut(depth) {
+                        Some(slot) => {
+                            *slot = (far, far_dist, far_offsets);
+                            depth += 1;
+                        }
+                        // Deeper than any balanced tree gets; recurse instead of dropping it.
+                        None => self.search_from(far, q, far_dist, far_offsets, buf),
+                    }
+                }
+                node = near;
+            }
+            // Resume at the nearest deferred cell that can still hold a better point.
+            loop {
+                if depth == 0 {
+                    return;
+                }
+                depth -= 1;
+                let Some(&(far, far_dist, far_offsets)) = stack.get(depth) else { return };
+                if far_dist < buf.worst() {
+                    (node, min_dist, offsets) = (far, far_dist, far_offsets);
+                    break;
+                }
+            }
+        }
+    }
+}
+
+/// Builds the subtree over `items` (point, input index), reordering them into leaf order;
+/// node indices in the result are relative to its first node, leaf ranges relative to `base`
+/// (the position of `items` in the whole leaf-ordered array).
+fn build_subtree(items: &mut [([f32; 3], u32)], base: usize) -> Vec<Node> {
+    let mut nodes = Vec::with_capacity(2 * items.len() / LEAF_SIZE + 1);
+    build_into(items, base, &mut nodes);
+    nodes
+}
+
+fn build_into(items: &mut [([f32; 3], u32)], base: usize, nodes: &mut Vec<Node>) {
+    let n = items.len();
+    if n <= LEAF_SIZE {
+        nodes.push(Node { split: 0.0, axis: LEAF, left: base as u32, right: (base + n) as u32 });
+        return;
+    }
+    let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+    for (p, _) in items.iter() {
+        for a in 0..3 {
+            lo[a] = lo[a].min(p[a]);
+            hi[a] = hi[a].max(p[a]);
+        }
+    }
+    let axis = (0..3).max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b]))).unwrap_or(0);
+    let mid = n / 2;
+    items.select_nth_unstable_by(mid, |a, b| a.0[axis].total_cmp(&b.0[axis]));
+    let split = items.get(mid).map_or(0.0, |it| it.0[axis]);
+    let at = nodes.len();
+    nodes.push(Node { split, axis: axis as u8, left: (at + 1) as u32, right: 0 });
+    let (left, right) = items.split_at_mut(mid);
+    if n > PARALLEL_BUILD_MIN {
+        let (left_nodes, right_nodes) = rayon::join(|| build_subtree(left, base), || build_subtree(right, base + mid));
+        append_shifted(nodes, left_nodes);
+        let right_at = nodes.len() as u32;
+        if let Some(node) = nodes.get_mut(at) {
+            node.right = right_at;
+        }
+        append_shifted(nodes, right_nodes);
+    } else {
+        build_into(left, base, nodes);
+        let right_at = nodes.len() as u32;
+        if let Some(node) = nodes.get_mut(at) {
+            node.right = right_at;
+        }
+        build_into(right, base + mid, nodes);
+    }
+}
+
+/// Appends a separately built subtree, shifting its child links by its new position.
+fn append_shifted(nodes: &mut Vec<Node>, sub: Vec<Node>) {
+    let shift = nodes.len() as u32;
+    nodes.extend(sub.into_iter().map(|mut n| {
+        if n.axis != LEAF {
+            n.left += shift;
+            n.right += shift;
+        }
+        n
+    }));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cloud(n: usize, seed: u64) -> Vec<Point3<f32>> {
+        let mut s = seed;
+        let mut rnd = move || {
+            s = s.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            ((s >> 40) as f32) / (1u64 << 24) as f32
+        };
+        (0..n).map(|_| Point3::new(rnd() * 4.0, rnd() * 2.0, (rnd() * 3.0).sin())).collect()
+    }
+
+    fn brute(points: &[Point3<f32>], q: &Point3<f32>, k: usize) -> Vec<f32> {
+        let mut d: Vec<f32> =
+            points.iter().filter(|p| p.coords.iter().all(|v| v.is_finite())).map(|p| (p - q).norm_squared()).collect();
+        d.sort_by(f32::total_cmp);
+        d.truncate(k);
+        d
+    }
+
+    #[test]
+    fn knn_matches_brute_force_small_and_parallel_builds() {
+        for (n, seed) in [(1usize, 1u64), (7, 2), (500, 3), (40_000, 4)] {
+            let mut points = cloud(n, seed);
+            if n > 10 {
+                points[5] = Point3::new(f32::NAN, 0.0, 0.0);
+            }
+            let tree = KnnTree::build(&points).unwrap();
+            let mut buf = KnnBuffer::default();
+            let mut out = Vec::new();
+            for (qi, q) in cloud(50, seed + 100).iter().enumerate() {
+                let k = 1 + qi % 20;
+                tree.knn_into(q, k, &mut buf, &mut out);
+                let want = brute(&points, q, k);
+                let got: Vec<f32> = out.iter().map(|nb| nb.distance_sq_m2).collect();
+                assert_eq!(got, want, "n {n} query {qi} k {k}");
+                for nb in &out {
+                    assert_eq!((points[nb.index] - q).norm_squared(), nb.distance_sq_m2);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn map_all_returns_input_order_and_marks_missing_points() {
+        let mut points = cloud(3_000, 9);
+        points[10] = Point3::new(0.0, f32::INFINITY, 0.0);
+        let tree = KnnTree::build(&points).unwrap();
+        assert_eq!(tree.len(), 2_999);
+        let nearest_other = tree.map_all(points.len(), 2, None, |i, nbrs| {
+            assert_eq!(nbrs.len(), 2);
+            assert!(nbrs.iter().any(|nb| nb.index == i && nb.distance_sq_m2 == 0.0), "a point is its own neighbour");
+            nbrs.iter().find(|nb| nb.index != i).map(|nb| nb.distance_sq_m2)
+        });
+        assert_eq!(nearest_other[10], None);
+        for (i, d) in nearest_other.iter().enumerate().filter(|(i, _)| *i != 10) {
+            assert_eq!(*d, Some(brute(&points, &points[i], 2)[1]), "point {i}");
+        }
+    }
+
+    #[test]
+    fn errors_on_no_finite_point() {
+        assert!(matches!(KnnTree::build(&[]), Err(Error::EmptyCloud { .. })));
+        assert!(matches!(KnnTree::build(&[Point3::new(f32::NAN, 0.0, 0.0)]), Err(Error::EmptyCloud { .. })));
+    }
+}
