@@ -17,6 +17,9 @@ pub struct Neighbour {
     pub distance_sq_m2: f32,
 }
 
+/// The kiddo tree over the indexed points and their original indices (or why it failed).
+type RadiusTree = std::result::Result<(ImmutableKdTree<f32, 3>, Vec<u32>), String>;
+
 /// Neighbour queries over the finite points of a position list.
 ///
 /// k-NN queries go to a [`KnnTree`] (allocation-free, leaf-ordered); radius queries to a
@@ -25,7 +28,7 @@ pub struct Neighbour {
 pub struct NeighbourIndex {
     knn: KnnTree,
     /// Finite points and their original indices, kept for the lazily built radius tree.
-    radius: OnceLock<std::result::Result<(ImmutableKdTree<f32, 3>, Vec<u32>), String>>,
+    radius: OnceLock<RadiusTree>,
     positions: Vec<[f32; 3]>,
 }
 
