@@ -1,6 +1,7 @@
 //! Times the cloud operations on synthetic clouds or on PLY files and prints one JSON object.
 //!
-//! Usage: `cloud_timings [--threads N] [--repeats R] [--voxel M] [--knn K] [FILE.ply ...]`
+//! Usage: `cloud_timings [--threads N] [--repeats R] [--voxel M] [--knn K] [--best] [FILE.ply ...]`
+//! (`--best`: report the fastest run rather than the median).
 //! Without files it uses a synthetic 100k-point cloud for voxels and a 50k one for normals.
 
 use std::time::Instant;
@@ -21,7 +22,7 @@ fn synthetic(n: usize) -> PointCloud {
     PointCloud::from_positions(positions)
 }
 
-/// Median wall time in milliseconds of `repeats` runs of `f`.
+/// Median (or, with `--best`, minimum) wall time in milliseconds of `repeats` runs of `f`.
 fn median_ms(repeats: usize, mut f: impl FnMut()) -> f64 {
     let mut times: Vec<f64> = (0..repeats.max(1))
         .map(|_| {
@@ -31,8 +32,11 @@ fn median_ms(repeats: usize, mut f: impl FnMut()) -> f64 {
         })
         .collect();
     times.sort_by(f64::total_cmp);
-    times[times.len() / 2]
+    if BEST.load(std::sync::atomic::Ordering::Relaxed) { times[0] } else { times[times.len() / 2] }
 }
+
+/// Report the fastest run instead of the median (a shared machine's best case).
+static BEST: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
@@ -44,6 +48,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "--repeats" => repeats = args.next().ok_or("--repeats R")?.parse()?,
             "--voxel" => voxel_m = args.next().ok_or("--voxel M")?.parse()?,
             "--knn" => knn = args.next().ok_or("--knn K")?.parse()?,
+            "--best" => BEST.store(true, std::sync::atomic::Ordering::Relaxed),
             _ => files.push(a),
         }
     }

@@ -2,6 +2,7 @@
 
 use image::{ImageBuffer, Luma, RgbImage};
 use nalgebra::Point3;
+use rayon::prelude::*;
 use slam_camera::{FrameImage, StereoRig};
 use slam_disparity::DisparityImage;
 
@@ -79,46 +80,80 @@ impl PinholeIntrinsics {
     }
 }
 
-/// Shared loop: visits the selected pixels, asks `depth_at(index)` for a depth in metres
-/// (`None` = missing) and builds the cloud with pixel indices and optional colours.
+/// Rows handled by one rayon task of [`build`].
+const ROWS_PER_BAND: usize = 16;
+
+/// Shared loop: `depth_row(v, zs)` fills the depths of row `v` in metres (NaN = missing);
+/// the selected pixels in range become points with pixel indices and optional colours.
+///
+/// Depths are converted a whole row at a time (a loop the compiler vectorises), then the row
+/// is compacted into points. Without `stride` sampling bands of rows run on rayon, each into
+/// its own buffers, concatenated in row-major order at the end.
 fn build(
     width: u32,
     height: u32,
     opts: &ImageToCloud,
     (fx, fy, cx, cy): (f64, f64, f64, f64),
     colour: Option<ColourSource>,
-    depth_at: impl Fn(usize) -> Option<f32>,
+    depth_row: impl Fn(usize, &mut [f32]) + Sync,
 ) -> PointCloud {
     let (inv_fx, inv_fy) = ((1.0 / fx) as f32, (1.0 / fy) as f32);
     let (cx, cy) = (cx as f32, cy as f32);
     let step = opts.pixel_step as usize;
     let w = width as usize;
-    let expected = (w / step + 1) * (height as usize / step + 1) / opts.stride;
-    let mut positions = Vec::with_capacity(expected);
-    let mut pixels = Vec::with_capacity(expected);
-    let mut valid_seen = 0usize;
-    for v in (0..height as usize).step_by(step) {
+    let (z_min, z_max) = (opts.min_depth_m, opts.max_depth_m);
+    // Appends the points of row `v` (every `step`-th column) whose depth is in range.
+    let row_points = |v: usize, zs: &mut [f32], pos: &mut Vec<Point3<f32>>, pix: &mut Vec<u32>| {
+        depth_row(v, zs);
         let y_scale = (v as f32 - cy) * inv_fy;
+        let mask_row = opts.mask.and_then(|m| m.get(v * w..(v + 1) * w));
         for u in (0..w).step_by(step) {
-            let i = v * w + u;
-            let Some(z) = depth_at(i) else { continue };
-            if !(z >= opts.min_depth_m && z <= opts.max_depth_m) {
+            let z = zs.get(u).copied().unwrap_or(f32::NAN);
+            if !(z >= z_min && z <= z_max && z.is_finite()) {
                 continue;
             }
-            if opts.mask.is_some_and(|m| !m.get(i).copied().unwrap_or(false)) {
+            if opts.mask.is_some() && !mask_row.and_then(|m| m.get(u)).copied().unwrap_or(false) {
                 continue;
             }
-            valid_seen += 1;
-            if opts.stride > 1 && !(valid_seen - 1).is_multiple_of(opts.stride) {
-                continue;
-            }
-            let p = Point3::new((u as f32 - cx) * inv_fx * z, y_scale * z, z);
-            if p.x.is_finite() && p.y.is_finite() {
-                positions.push(p);
-                pixels.push(i as u32);
-            }
+            pos.push(Point3::new((u as f32 - cx) * inv_fx * z, y_scale * z, z));
+            pix.push((v * w + u) as u32);
         }
-    }
+    };
+    let rows: Vec<usize> = (0..height as usize).step_by(step).collect();
+    let (positions, pixels) = if opts.stride > 1 {
+        // Every `stride`-th valid pixel in row-major order: a count across rows, so one pass.
+        let (mut pos, mut pix, mut zs) = (Vec::new(), Vec::new(), vec![0.0; w]);
+        for &v in &rows {
+            row_points(v, &mut zs, &mut pos, &mut pix);
+        }
+        let keep = |i: usize| i.is_multiple_of(opts.stride);
+        let pos: Vec<_> = pos.into_iter().enumerate().filter(|(i, _)| keep(*i)).map(|(_, p)| p).collect();
+        let pix: Vec<_> = pix.into_iter().enumerate().filter(|(i, _)| keep(*i)).map(|(_, p)| p).collect();
+        (pos, pix)
+    } else {
+        let bands: Vec<(Vec<Point3<f32>>, Vec<u32>)> = rows
+            .par_chunks(ROWS_PER_BAND)
+            .map(|band| {
+                let cap = band.len() * w.div_ceil(step);
+                let (mut pos, mut pix, mut zs) = (Vec::with_capacity(cap), Vec::with_capacity(cap), vec![0.0; w]);
+                for &v in band {
+                    row_points(v, &mut zs, &mut pos, &mut pix);
+                }
+                (pos, pix)
+            })
+            .collect();
+        if bands.len() == 1 {
+            bands.into_iter().next().unwrap_or_default()
+        } else {
+            let total: usize = bands.iter().map(|b| b.0.len()).sum();
+            let (mut pos, mut pix) = (Vec::with_capacity(total), Vec::with_capacity(total));
+            for (p, x) in &bands {
+                pos.extend_from_slice(p);
+                pix.extend_from_slice(x);
+            }
+            (pos, pix)
+        }
+    };
     let colors = colour.map(|c| pixels.iter().map(|&i| c.at(i as usize)).collect());
     PointCloud { positions, colors, normals: None, covariances: None, pixels: Some(pixels) }
 }
@@ -197,9 +232,14 @@ pub fn from_disparity(
     opts.check(w, h)?;
     let fb = rig.focal_baseline() as f32;
     let data = &disparity.data_px;
-    Ok(build(w, h, opts, (rig.fx, rig.fy, rig.cx, rig.cy), colour.map(ColourSource::of), |i| {
-        let d = data.get(i).copied().unwrap_or(f32::NAN);
-        (d > 0.0 && d.is_finite()).then(|| fb / d)
+    let w = w as usize;
+    Ok(build(disparity.width, h, opts, (rig.fx, rig.fy, rig.cx, rig.cy), colour.map(ColourSource::of), |v, zs| {
+        let row = data.get(v * w..(v + 1) * w).unwrap_or(&[]);
+        zs.fill(f32::NAN);
+        for (z, &d) in zs.iter_mut().zip(row) {
+            let depth = fb / d;
+            *z = if d > 0.0 && d.is_finite() { depth } else { f32::NAN };
+        }
     }))
 }
 
@@ -236,8 +276,12 @@ pub fn from_depth(
     let inv_scale = 1.0 / depth_scale;
     let raw = depth.as_raw();
     let source = colour.map(|c| ColourSource::Rgb(c.as_raw()));
-    Ok(build(w, h, opts, (k.fx, k.fy, k.cx, k.cy), source, |i| {
-        let d = raw.get(i).copied().unwrap_or(0);
-        (d > 0).then(|| f32::from(d) * inv_scale)
+    let width = w as usize;
+    Ok(build(w, h, opts, (k.fx, k.fy, k.cx, k.cy), source, |v, zs| {
+        let row = raw.get(v * width..(v + 1) * width).unwrap_or(&[]);
+        zs.fill(f32::NAN);
+        for (z, &d) in zs.iter_mut().zip(row) {
+            *z = if d > 0 { f32::from(d) * inv_scale } else { f32::NAN };
+        }
     }))
 }
