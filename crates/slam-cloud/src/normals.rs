@@ -13,7 +13,7 @@ const MIN_NEIGHBOURS: usize = 3;
 /// Mean and covariance (divided by the count, metres squared) of the neighbours; `None` below
 /// three. One pass, accumulated relative to the first neighbour so f32 sums stay exact enough
 /// far from the origin.
-fn neighbourhood_stats(positions: &[Point3<f32>], nbrs: &[Neighbour]) -> Option<(Vector3<f64>, Matrix3<f64>)> {
+pub fn neighbourhood_stats(positions: &[Point3<f32>], nbrs: &[Neighbour]) -> Option<(Vector3<f64>, Matrix3<f64>)> {
     if nbrs.len() < MIN_NEIGHBOURS {
         return None;
     }
