@@ -5,7 +5,7 @@
 //! disparity_bench --left L.png --right R.png [--gt GT.png --gt-scale 4] [--threads 1] [--iters 20]
 //!   [--num-disparities 64] [--min-disparity 0] [--window 9] [--raw] [--prefilter-cap 31]
 //!   [--texture 10] [--uniqueness 15] [--lr 1.0|off] [--speckle-size 100] [--speckle-diff 2.0]
-//!   [--subpixel none|parabola|equiangular] [--pfm out.pfm] [--png out.png]
+//!   [--subpixel none|parabola|equiangular] [--step 1] [--pfm out.pfm] [--png out.png]
 //! ```
 
 use std::path::PathBuf;
@@ -63,6 +63,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     params.window_size = num("--window", 9.0)? as u32;
     params.num_disparities = num("--num-disparities", 64.0)? as u32;
     params.min_disparity = num("--min-disparity", 0.0)? as i32;
+    params.output_step = num("--step", 1.0)? as u32;
     let threads = num("--threads", 1.0)? as usize;
     let iters = (num("--iters", 20.0)? as usize).max(1);
 

@@ -61,6 +61,8 @@ pub struct Matcher {
     cost: Vec<u32>,
     right_disparity: Vec<f32>,
     speckle: SpeckleScratch,
+    /// The computed grid of a strided output, for the speckle filter.
+    speckle_grid: Vec<f32>,
     last_size: (u32, u32),
 }
 
@@ -81,6 +83,7 @@ impl Matcher {
             cost: Vec::new(),
             right_disparity: Vec::new(),
             speckle: SpeckleScratch::default(),
+            speckle_grid: Vec::new(),
             last_size: (0, 0),
         })
     }
@@ -182,7 +185,9 @@ impl Matcher {
         if x_lo >= x_hi {
             return Err(too_wide("disparity range wider than the image"));
         }
-        let shape = RowShape::new(p.num_disparities as usize, radius, p.uniqueness_ratio);
+        let step = p.output_step.max(1) as usize;
+        let shape =
+            RowShape::new(p.num_disparities as usize, radius, p.uniqueness_ratio).with_col_step(step, x_lo as usize);
         Ok(Geometry {
             width: w as usize,
             height: h as usize,
@@ -259,7 +264,27 @@ impl Matcher {
             });
 
         if let Some(s) = p.speckle {
-            filter_speckles(&mut out.data_px, w, h, s.max_size, s.max_diff_px, &mut self.speckle);
+            let step = p.output_step.max(1) as usize;
+            if step == 1 {
+                filter_speckles(&mut out.data_px, w, h, s.max_size, s.max_diff_px, &mut self.speckle);
+            } else {
+                // Regions are found on the computed grid (its neighbours are `step` pixels apart).
+                let (gw, gh) = (w.div_ceil(step), h.div_ceil(step));
+                let mut grid = std::mem::take(&mut self.speckle_grid);
+                grid.clear();
+                grid.extend(
+                    (0..gh)
+                        .flat_map(|gy| (0..gw).map(move |gx| (gx, gy)))
+                        .map(|(gx, gy)| out.data_px.get(gy * step * w + gx * step).copied().unwrap_or(f32::NAN)),
+                );
+                filter_speckles(&mut grid, gw, gh, s.max_size, s.max_diff_px, &mut self.speckle);
+                for (j, &v) in grid.iter().enumerate() {
+                    if let Some(d) = out.data_px.get_mut((j / gw) * step * w + (j % gw) * step) {
+                        *d = v;
+                    }
+                }
+                self.speckle_grid = grid;
+            }
         }
     }
 }
@@ -352,9 +377,13 @@ impl Band<'_> {
         for yy in ys - r..=ys + r {
             self.update_rows(s, yy, None);
         }
+        let step = self.params.output_step.max(1) as usize;
         for y in ys..ye {
             if y > ys {
                 self.update_rows(s, y + r, Some(y - r - 1));
+            }
+            if !y.is_multiple_of(step) {
+                continue;
             }
             let mut wta = std::mem::take(&mut s.wta);
             kernel::row_wta(self.path, g.shape, &s.colsum, g.max_cost, &mut s.sums, &mut s.sums16, &mut wta);

@@ -73,6 +73,12 @@ pub struct MatcherParams {
     pub speckle: Option<SpeckleFilter>,
     /// Subpixel refinement.
     pub subpixel: Subpixel,
+    /// Compute disparities only at pixels whose row and column are multiples of this (1 = every
+    /// pixel); the others are left invalid. A pipeline that samples its cloud every k-th pixel
+    /// needs no more, and the winner search and validation shrink by about k squared. With k > 1
+    /// fewer left pixels compete for each right pixel (a weaker left-right check) and speckle
+    /// regions are measured on the k-spaced grid (`max_size` in pixels of that grid).
+    pub output_step: u32,
 }
 
 impl Default for MatcherParams {
@@ -87,6 +93,7 @@ impl Default for MatcherParams {
             lr_check_px: Some(1.0),
             speckle: Some(SpeckleFilter { max_size: 100, max_diff_px: 2.0 }),
             subpixel: Subpixel::Equiangular,
+            output_step: 1,
         }
     }
 }
@@ -137,6 +144,9 @@ impl MatcherParams {
             && !(t.is_finite() && t >= 0.0)
         {
             return bad("lr_check_px", t.to_string(), "a finite tolerance >= 0 px, or None");
+        }
+        if self.output_step == 0 || self.output_step > 16 {
+            return bad("output_step", self.output_step.to_string(), "1..=16 pixels");
         }
         if let Some(s) = self.speckle
             && !(s.max_diff_px.is_finite() && s.max_diff_px >= 0.0)

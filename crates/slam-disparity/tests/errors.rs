@@ -13,6 +13,8 @@ fn invalid_parameters_are_rejected() {
         MatcherParams { window_size: 33, ..base },
         MatcherParams { num_disparities: 0, ..base },
         MatcherParams { uniqueness_ratio: 100, ..base },
+        MatcherParams { output_step: 0, ..base },
+        MatcherParams { output_step: 17, ..base },
         MatcherParams { prefilter: Prefilter::XSobel { cap: 0 }, ..base },
         MatcherParams { prefilter: Prefilter::NormalizedResponse { cap: 64 }, ..base },
         MatcherParams { lr_check_px: Some(f32::NAN), ..base },

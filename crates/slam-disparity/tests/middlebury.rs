@@ -40,3 +40,35 @@ fn teddy_accuracy() {
     let Some(m) = score("teddy", "left.png", "disp_left.png", 4.0, 64) else { return };
     assert!(m.bad_2 < 6.15 && m.density > 68.5 && m.bad_2_all < 35.5, "{m:?}");
 }
+
+#[test]
+fn strided_output_keeps_accuracy_on_its_grid() {
+    let Some(dir) = common::data_dir() else { return };
+    let dir = dir.join("middlebury").join("cones");
+    let l = slam_camera::image_io::load_frame_image(&dir.join("left.png")).unwrap();
+    let r = slam_camera::image_io::load_frame_image(&dir.join("right.png")).unwrap();
+    let truth = load_scaled_disparity(&dir.join("disp_left.png"), 4.0).unwrap();
+    let width = l.width() as usize;
+    let params = MatcherParams { num_disparities: 64, ..MatcherParams::default() };
+    let full = Matcher::new(params).unwrap().compute(&l, &r).unwrap();
+    for step in [2usize, 3] {
+        // Score both on the strided grid only: ground truth elsewhere is marked unknown.
+        let on_grid: Vec<f32> = truth
+            .iter()
+            .enumerate()
+            .map(
+                |(i, &t)| {
+                    if (i % width).is_multiple_of(step) && (i / width).is_multiple_of(step) { t } else { f32::NAN }
+                },
+            )
+            .collect();
+        let strided = MatcherParams { output_step: step as u32, ..params };
+        let disp = Matcher::new(strided).unwrap().compute(&l, &r).unwrap();
+        let (a, b) = (evaluate(&full, &on_grid, None).unwrap(), evaluate(&disp, &on_grid, None).unwrap());
+        eprintln!("step {step}: full {a:?}\n        strided {b:?}");
+        assert!(
+            b.bad_2 < a.bad_2 + 1.0 && b.density > a.density - 3.0 && b.bad_2_all < a.bad_2_all + 2.5,
+            "{a:?} vs {b:?}"
+        );
+    }
+}

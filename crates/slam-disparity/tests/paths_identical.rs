@@ -51,6 +51,40 @@ fn random_images_every_path_matches_scalar() {
     assert!(!Matcher::new(wide).unwrap().uses_u16_costs());
     check_all_paths(wide, &l, &r);
     check_all_paths(MatcherParams { uniqueness_ratio: 5, ..MatcherParams::raw(9, 1) }, &l, &r);
+    for step in [2, 3] {
+        check_all_paths(MatcherParams { output_step: step, ..full }, &l, &r);
+        check_all_paths(MatcherParams { output_step: step, ..MatcherParams::raw(5, 16) }, &l, &r);
+    }
+}
+
+#[test]
+fn strided_output_is_the_full_output_at_the_computed_pixels() {
+    let (l, r) = shifted_pair(131, 77, 6, 11);
+    // Without the left-right check and speckle filter every computed pixel is decided by its own
+    // window alone, so striding must not change it.
+    let params = MatcherParams {
+        num_disparities: 24,
+        min_disparity: -2,
+        lr_check_px: None,
+        speckle: None,
+        ..MatcherParams::default()
+    };
+    let full = Matcher::new(params).unwrap().compute(&l, &r).unwrap();
+    for step in [2u32, 3, 4] {
+        let strided = Matcher::new(MatcherParams { output_step: step, ..params }).unwrap().compute(&l, &r).unwrap();
+        let (mut computed, mut valid) = (0, 0);
+        for (i, (&a, &b)) in full.data_px.iter().zip(&strided.data_px).enumerate() {
+            let (x, y) = (i % 131, i / 131);
+            if x % step as usize == 0 && y % step as usize == 0 {
+                computed += 1;
+                assert_eq!(a.to_bits(), b.to_bits(), "step {step} pixel ({x}, {y})");
+                valid += usize::from(b.is_finite());
+            } else {
+                assert!(b.is_nan(), "step {step}: pixel ({x}, {y}) off the grid must be invalid");
+            }
+        }
+        assert!(computed > 0 && valid * 2 > computed, "step {step}: {valid} of {computed} computed pixels valid");
+    }
 }
 
 #[test]

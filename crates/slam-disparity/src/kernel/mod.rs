@@ -84,6 +84,12 @@ pub struct WtaResult {
     pub cost_next_lane: u32,
 }
 
+impl WtaResult {
+    /// The result of an output the row does not evaluate (see [`RowShape::col_step`]): never valid.
+    pub const SKIPPED: Self =
+        Self { k: 0, unique: false, cost: u32::MAX, cost_prev_lane: u32::MAX, cost_next_lane: u32::MAX };
+}
+
 /// Geometry shared by the kernels of one row.
 #[derive(Debug, Clone, Copy)]
 pub struct RowShape {
@@ -97,6 +103,11 @@ pub struct RowShape {
     pub uniqueness_ratio: u32,
     /// `ceil(2^32 / (100 - uniqueness_ratio))`, precomputed by [`RowShape::new`] (0 when disabled).
     pub uniqueness_magic: u64,
+    /// Only outputs `i` with `(i + col_phase) % col_step == 0` get a winner (1 = all); the others
+    /// only slide the window and return [`WtaResult::SKIPPED`].
+    pub col_step: usize,
+    /// See `col_step`.
+    pub col_phase: usize,
 }
 
 impl RowShape {
@@ -104,7 +115,29 @@ impl RowShape {
     pub fn new(d_count: usize, radius: usize, uniqueness_ratio: u32) -> Self {
         let ratio = uniqueness_ratio.min(99);
         let uniqueness_magic = if ratio == 0 { 0 } else { (1u64 << 32).div_ceil(u64::from(100 - ratio)) };
-        Self { dp: d_count.div_ceil(LANES) * LANES, d_count, radius, uniqueness_ratio: ratio, uniqueness_magic }
+        Self {
+            dp: d_count.div_ceil(LANES) * LANES,
+            d_count,
+            radius,
+            uniqueness_ratio: ratio,
+            uniqueness_magic,
+            col_step: 1,
+            col_phase: 0,
+        }
+    }
+
+    /// The same shape evaluating only the outputs `i` whose image column `first_column + i` is a
+    /// multiple of `step` (`first_column`: the column of output 0).
+    pub fn with_col_step(mut self, step: usize, first_column: usize) -> Self {
+        self.col_step = step.max(1);
+        self.col_phase = first_column % self.col_step;
+        self
+    }
+
+    /// Whether output `i` gets a winner.
+    #[inline(always)]
+    pub fn evaluates(&self, i: usize) -> bool {
+        self.col_step <= 1 || (i + self.col_phase).is_multiple_of(self.col_step)
     }
 
     /// [`uniqueness_threshold`] without a division: exact for `best * 100 < 2^25` (every cost a 31x31 window

@@ -67,6 +67,10 @@ pub unsafe fn row_wta_neon(shape: RowShape, colsum: &[u16], sums: &mut [u16], ou
                     vst1q_u16(p, s);
                 }
             }
+            if !shape.evaluates(i) {
+                *o = WtaResult::SKIPPED;
+                continue;
+            }
             let costs = std::slice::from_raw_parts(sp as *const u16, dp);
             let mut k = 0usize;
             let mut best = u16::MAX;

@@ -41,6 +41,10 @@ pub fn row_wta(shape: RowShape, colsum: &[u16], sums: &mut Vec<u32>, out: &mut [
                 *s = *s + u32::from(a) - u32::from(b);
             }
         }
+        if !shape.evaluates(i) {
+            *o = WtaResult::SKIPPED;
+            continue;
+        }
         let costs = &sums[..dc];
         let mut k = 0usize;
         let mut best = u32::MAX;

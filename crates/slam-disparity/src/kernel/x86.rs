@@ -148,9 +148,22 @@ pub unsafe fn row_wta_avx2(shape: RowShape, colsum: &[u16], sums: &mut [u16], ou
             }
         }
         for (i, o) in out.iter_mut().enumerate() {
-            let mut minv = _mm256_set1_epi16(-1);
             let enter = cs.add((i + w - 1) * dp);
             let leave = cs.add(i.saturating_sub(1) * dp);
+            if !shape.evaluates(i) {
+                // Slide the window only.
+                if i > 0 {
+                    for g in 0..groups {
+                        let p = sp.add(g * LANES) as *mut __m256i;
+                        let a = _mm256_loadu_si256(enter.add(g * LANES) as *const __m256i);
+                        let b = _mm256_loadu_si256(leave.add(g * LANES) as *const __m256i);
+                        _mm256_storeu_si256(p, _mm256_sub_epi16(_mm256_add_epi16(_mm256_loadu_si256(p), a), b));
+                    }
+                }
+                *o = WtaResult::SKIPPED;
+                continue;
+            }
+            let mut minv = _mm256_set1_epi16(-1);
             for g in 0..groups {
                 let p = sp.add(g * LANES) as *mut __m256i;
                 let mut s = _mm256_loadu_si256(p);
@@ -240,6 +253,20 @@ pub unsafe fn row_wta_sse2(shape: RowShape, colsum: &[u16], sums: &mut [u16], ou
             }
         }
         for (i, o) in out.iter_mut().enumerate() {
+            if !shape.evaluates(i) {
+                if i > 0 {
+                    let enter = cs.add((i + w - 1) * dp);
+                    let leave = cs.add((i - 1) * dp);
+                    for v in 0..vecs {
+                        let p = sp.add(v * 8) as *mut __m128i;
+                        let a = _mm_loadu_si128(enter.add(v * 8) as *const __m128i);
+                        let b = _mm_loadu_si128(leave.add(v * 8) as *const __m128i);
+                        _mm_storeu_si128(p, _mm_sub_epi16(_mm_add_epi16(_mm_loadu_si128(p), a), b));
+                    }
+                }
+                *o = WtaResult::SKIPPED;
+                continue;
+            }
             let mut minv = _mm_set1_epi16(-1);
             if i > 0 {
                 let enter = cs.add((i + w - 1) * dp);
