@@ -118,6 +118,8 @@ def main():
     for r in rows:
         print(f"| {r[0]} | {r[1]} | {r[2]} | {r[3]} | {r[4]} | {r[5]:.1f} | {r[6]:.2f} | {r[7]:.4f} | {r[8]:.4f} |")
 
+    if args.basin <= 0:
+        return
     # Convergence basin on the bunny: offsets up to 30 deg / 5 cm from the reference.
     rng = np.random.default_rng(42)
     inits = [bun_ref @ offset(rng, 30.0, 0.05) for _ in range(args.basin)]
