@@ -23,6 +23,8 @@ struct BandScratch {
     right_cost: Vec<u32>,
     right_d: Vec<i32>,
     pass: Vec<bool>,
+    /// Which outputs of the row the winner search evaluates (textured and on the output grid).
+    eval: Vec<bool>,
 }
 
 /// Where the valid output lies for one image size.
@@ -185,9 +187,7 @@ impl Matcher {
         if x_lo >= x_hi {
             return Err(too_wide("disparity range wider than the image"));
         }
-        let step = p.output_step.max(1) as usize;
-        let shape =
-            RowShape::new(p.num_disparities as usize, radius, p.uniqueness_ratio).with_col_step(step, x_lo as usize);
+        let shape = RowShape::new(p.num_disparities as usize, radius, p.uniqueness_ratio);
         Ok(Geometry {
             width: w as usize,
             height: h as usize,
@@ -385,8 +385,9 @@ impl Band<'_> {
             if !y.is_multiple_of(step) {
                 continue;
             }
+            self.row_eval(s);
             let mut wta = std::mem::take(&mut s.wta);
-            kernel::row_wta(self.path, g.shape, &s.colsum, g.max_cost, &mut s.sums, &mut s.sums16, &mut wta);
+            kernel::row_wta(self.path, g.shape, &s.colsum, g.max_cost, &mut s.sums, &mut s.sums16, &mut wta, &s.eval);
             let o = (y - y0) * w;
             if let (Some(d_row), Some(c_row), Some(r_row)) =
                 (disp.get_mut(o..o + w), cost.get_mut(o..o + w), rdisp.get_mut(o..o + w))
@@ -394,6 +395,27 @@ impl Band<'_> {
                 self.finish_row(s, &wta, d_row, c_row, r_row);
             }
             s.wta = wta;
+        }
+    }
+
+    /// Marks the outputs of the current row worth a winner search: on the output grid and, with
+    /// a texture threshold, textured (the others cannot become valid).
+    fn row_eval(&self, s: &mut BandScratch) {
+        let g = self.geo;
+        let p = self.params;
+        let (m, n, step) = (2 * g.radius + 1, g.x_hi - g.x_lo, p.output_step.max(1) as usize);
+        s.eval.clear();
+        if self.texture.is_none() && step == 1 {
+            return;
+        }
+        let mut tex_sum: u32 = s.tex_colsum.iter().take(m).sum();
+        for i in 0..n {
+            if i > 0 {
+                tex_sum = tex_sum + s.tex_colsum.get(i + m - 1).copied().unwrap_or(0)
+                    - s.tex_colsum.get(i - 1).copied().unwrap_or(0);
+            }
+            let textured = self.texture.is_none() || tex_sum >= p.texture_threshold;
+            s.eval.push(textured && (g.x_lo + i).is_multiple_of(step));
         }
     }
 

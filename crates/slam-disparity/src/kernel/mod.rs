@@ -85,7 +85,7 @@ pub struct WtaResult {
 }
 
 impl WtaResult {
-    /// The result of an output the row does not evaluate (see [`RowShape::col_step`]): never valid.
+    /// The result of an output the row does not evaluate (see [`row_wta`]'s `eval`): never valid.
     pub const SKIPPED: Self =
         Self { k: 0, unique: false, cost: u32::MAX, cost_prev_lane: u32::MAX, cost_next_lane: u32::MAX };
 }
@@ -103,11 +103,6 @@ pub struct RowShape {
     pub uniqueness_ratio: u32,
     /// `ceil(2^32 / (100 - uniqueness_ratio))`, precomputed by [`RowShape::new`] (0 when disabled).
     pub uniqueness_magic: u64,
-    /// Only outputs `i` with `(i + col_phase) % col_step == 0` get a winner (1 = all); the others
-    /// only slide the window and return [`WtaResult::SKIPPED`].
-    pub col_step: usize,
-    /// See `col_step`.
-    pub col_phase: usize,
 }
 
 impl RowShape {
@@ -115,29 +110,7 @@ impl RowShape {
     pub fn new(d_count: usize, radius: usize, uniqueness_ratio: u32) -> Self {
         let ratio = uniqueness_ratio.min(99);
         let uniqueness_magic = if ratio == 0 { 0 } else { (1u64 << 32).div_ceil(u64::from(100 - ratio)) };
-        Self {
-            dp: d_count.div_ceil(LANES) * LANES,
-            d_count,
-            radius,
-            uniqueness_ratio: ratio,
-            uniqueness_magic,
-            col_step: 1,
-            col_phase: 0,
-        }
-    }
-
-    /// The same shape evaluating only the outputs `i` whose image column `first_column + i` is a
-    /// multiple of `step` (`first_column`: the column of output 0).
-    pub fn with_col_step(mut self, step: usize, first_column: usize) -> Self {
-        self.col_step = step.max(1);
-        self.col_phase = first_column % self.col_step;
-        self
-    }
-
-    /// Whether output `i` gets a winner.
-    #[inline(always)]
-    pub fn evaluates(&self, i: usize) -> bool {
-        self.col_step <= 1 || (i + self.col_phase).is_multiple_of(self.col_step)
+        Self { dp: d_count.div_ceil(LANES) * LANES, d_count, radius, uniqueness_ratio: ratio, uniqueness_magic }
     }
 
     /// [`uniqueness_threshold`] without a division: exact for `best * 100 < 2^25` (every cost a 31x31 window
@@ -212,7 +185,10 @@ pub fn update_colsums(
 
 /// Slides the window along the row: output `i` sums columns `i ..= i + 2 radius` of `colsum`, then picks
 /// the winner. `sums` is scratch of `dp` lanes; `max_cost` is the largest cost the window can reach,
-/// which decides whether the `u16` SIMD paths may run.
+/// which decides whether the `u16` SIMD paths may run. Outputs with `eval[i] == false` (an
+/// untextured window, a pixel off the output grid) only slide the window and get
+/// [`WtaResult::SKIPPED`]; an empty `eval` evaluates every output.
+#[allow(clippy::too_many_arguments)]
 pub fn row_wta(
     path: SimdPath,
     shape: RowShape,
@@ -221,6 +197,7 @@ pub fn row_wta(
     sums: &mut Vec<u32>,
     sums16: &mut Vec<u16>,
     out: &mut [WtaResult],
+    eval: &[bool],
 ) {
     let n = out.len();
     let ok = shape.dp.is_multiple_of(LANES)
@@ -229,7 +206,7 @@ pub fn row_wta(
         && colsum.len() >= (n + 2 * shape.radius) * shape.dp;
     if !ok || n == 0 {
         if colsum.len() >= (n + 2 * shape.radius) * shape.dp && shape.d_count <= shape.dp {
-            scalar::row_wta(shape, colsum, sums, out);
+            scalar::row_wta(shape, colsum, sums, out, eval);
         }
         return;
     }
@@ -240,20 +217,26 @@ pub fn row_wta(
         #[cfg(target_arch = "x86_64")]
         SimdPath::Avx2 if simd_ok && path.is_available() => {
             // SAFETY: AVX2 is available, lengths were checked in `ok`, sums16 has dp lanes.
-            unsafe { x86::row_wta_avx2(shape, colsum, sums16, out) }
+            unsafe { x86::row_wta_avx2(shape, colsum, sums16, out, eval) }
         }
         #[cfg(target_arch = "x86_64")]
         SimdPath::Sse2 if simd_ok && path.is_available() => {
             // SAFETY: SSE2 is available, lengths were checked in `ok`, sums16 has dp lanes.
-            unsafe { x86::row_wta_sse2(shape, colsum, sums16, out) }
+            unsafe { x86::row_wta_sse2(shape, colsum, sums16, out, eval) }
         }
         #[cfg(target_arch = "aarch64")]
         SimdPath::Neon if simd_ok && path.is_available() => {
             // SAFETY: NEON is available, lengths were checked in `ok`, sums16 has dp lanes.
-            unsafe { neon::row_wta_neon(shape, colsum, sums16, out) }
+            unsafe { neon::row_wta_neon(shape, colsum, sums16, out, eval) }
         }
-        _ => scalar::row_wta(shape, colsum, sums, out),
+        _ => scalar::row_wta(shape, colsum, sums, out, eval),
     }
+}
+
+/// Whether output `i` is evaluated under `eval` (see [`row_wta`]).
+#[inline(always)]
+pub(crate) fn evaluates(eval: &[bool], i: usize) -> bool {
+    eval.get(i).copied().unwrap_or(true)
 }
 
 /// Fills the fields after the winner from a lane's `u16` costs (shared by the SIMD paths).

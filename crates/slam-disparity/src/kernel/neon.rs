@@ -43,7 +43,7 @@ pub unsafe fn update_colsums_neon(
 /// NEON must be available; `colsum` holds `(out.len() + 2 radius) * dp` lanes, `sums` holds `dp` lanes,
 /// `dp` is a multiple of 16 and `1 <= d_count <= dp`; every cost fits `u16` below 0xFFFF.
 #[target_feature(enable = "neon")]
-pub unsafe fn row_wta_neon(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut [WtaResult]) {
+pub unsafe fn row_wta_neon(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut [WtaResult], eval: &[bool]) {
     let (dp, w, dc) = (shape.dp, 2 * shape.radius + 1, shape.d_count);
     let vecs = dp / 8;
     let cs = colsum.as_ptr();
@@ -67,7 +67,7 @@ pub unsafe fn row_wta_neon(shape: RowShape, colsum: &[u16], sums: &mut [u16], ou
                     vst1q_u16(p, s);
                 }
             }
-            if !shape.evaluates(i) {
+            if !super::evaluates(eval, i) {
                 *o = WtaResult::SKIPPED;
                 continue;
             }

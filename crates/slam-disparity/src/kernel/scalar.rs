@@ -21,7 +21,7 @@ pub fn update_colsums(colsum: &mut [u16], dp: usize, l_add: &[u8], r_add: &[u8],
 }
 
 /// See [`super::row_wta`].
-pub fn row_wta(shape: RowShape, colsum: &[u16], sums: &mut Vec<u32>, out: &mut [WtaResult]) {
+pub fn row_wta(shape: RowShape, colsum: &[u16], sums: &mut Vec<u32>, out: &mut [WtaResult], eval: &[bool]) {
     let (dp, dc, w) = (shape.dp, shape.d_count, 2 * shape.radius + 1);
     sums.clear();
     sums.resize(dp, 0);
@@ -41,7 +41,7 @@ pub fn row_wta(shape: RowShape, colsum: &[u16], sums: &mut Vec<u32>, out: &mut [
                 *s = *s + u32::from(a) - u32::from(b);
             }
         }
-        if !shape.evaluates(i) {
+        if !super::evaluates(eval, i) {
             *o = WtaResult::SKIPPED;
             continue;
         }

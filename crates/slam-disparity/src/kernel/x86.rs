@@ -131,7 +131,7 @@ fn clear_near_lanes(bits: u32, base: usize, lanes: usize, k: usize) -> u32 {
 /// AVX2 must be available; `colsum` holds `(out.len() + 2 radius) * dp` lanes, `sums` holds `dp` lanes,
 /// `dp` is a multiple of 16 and `1 <= d_count <= dp`; every cost fits `u16` below 0xFFFF.
 #[target_feature(enable = "avx2")]
-pub unsafe fn row_wta_avx2(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut [WtaResult]) {
+pub unsafe fn row_wta_avx2(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut [WtaResult], eval: &[bool]) {
     let (dp, w) = (shape.dp, 2 * shape.radius + 1);
     let groups = dp / LANES;
     let cs = colsum.as_ptr();
@@ -150,7 +150,7 @@ pub unsafe fn row_wta_avx2(shape: RowShape, colsum: &[u16], sums: &mut [u16], ou
         for (i, o) in out.iter_mut().enumerate() {
             let enter = cs.add((i + w - 1) * dp);
             let leave = cs.add(i.saturating_sub(1) * dp);
-            if !shape.evaluates(i) {
+            if !super::evaluates(eval, i) {
                 // Slide the window only.
                 if i > 0 {
                     for g in 0..groups {
@@ -226,7 +226,7 @@ fn min_epu16_sse2(a: __m128i, b: __m128i) -> __m128i {
 /// # Safety
 /// SSE2 must be available; same contract as [`row_wta_avx2`].
 #[target_feature(enable = "sse2")]
-pub unsafe fn row_wta_sse2(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut [WtaResult]) {
+pub unsafe fn row_wta_sse2(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut [WtaResult], eval: &[bool]) {
     let (dp, w) = (shape.dp, 2 * shape.radius + 1);
     let vecs = dp / 8;
     let cs = colsum.as_ptr();
@@ -253,7 +253,7 @@ pub unsafe fn row_wta_sse2(shape: RowShape, colsum: &[u16], sums: &mut [u16], ou
             }
         }
         for (i, o) in out.iter_mut().enumerate() {
-            if !shape.evaluates(i) {
+            if !super::evaluates(eval, i) {
                 if i > 0 {
                     let enter = cs.add((i + w - 1) * dp);
                     let leave = cs.add((i - 1) * dp);
