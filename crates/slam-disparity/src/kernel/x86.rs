@@ -140,6 +140,7 @@ pub unsafe fn row_wta_avx2(shape: RowShape, colsum: &[u16], sums: &mut [u16], ou
     // SAFETY: every pointer below stays inside colsum (columns < out.len() + 2 radius) or sums (dp lanes).
     unsafe {
         let mask = _mm256_loadu_si256(maskarr.as_ptr() as *const __m256i);
+        let lane_iota = _mm256_setr_epi16(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
         for c in 0..w {
             for g in 0..groups {
                 let p = sp.add(g * LANES) as *mut __m256i;
@@ -163,7 +164,10 @@ pub unsafe fn row_wta_avx2(shape: RowShape, colsum: &[u16], sums: &mut [u16], ou
                 *o = WtaResult::SKIPPED;
                 continue;
             }
+            // One pass: slide the window, keep each lane position's minimum and the first group
+            // that reached it (a strictly lower cost moves it; ties keep the earlier group).
             let mut minv = _mm256_set1_epi16(-1);
+            let mut first_group = _mm256_setzero_si256();
             for g in 0..groups {
                 let p = sp.add(g * LANES) as *mut __m256i;
                 let mut s = _mm256_loadu_si256(p);
@@ -177,24 +181,19 @@ pub unsafe fn row_wta_avx2(shape: RowShape, colsum: &[u16], sums: &mut [u16], ou
                 if g == groups - 1 {
                     s = _mm256_or_si256(s, mask);
                 }
-                minv = _mm256_min_epu16(minv, s);
+                let m = _mm256_min_epu16(minv, s);
+                let unchanged = _mm256_cmpeq_epi16(m, minv);
+                first_group = _mm256_blendv_epi8(_mm256_set1_epi16(g as i16), first_group, unchanged);
+                minv = m;
             }
-            let minv_real = minv;
-            let m128 = _mm_min_epu16(_mm256_castsi256_si128(minv_real), _mm256_extracti128_si256(minv_real, 1));
+            let m128 = _mm_min_epu16(_mm256_castsi256_si128(minv), _mm256_extracti128_si256(minv, 1));
             let best = (_mm_cvtsi128_si32(_mm_minpos_epu16(m128)) & 0xFFFF) as u16;
-            let bv = _mm256_set1_epi16(best as i16);
-            // Branch-free search of the first lane holding the minimum (the group is unpredictable).
-            let mut k = usize::MAX;
-            for g in 0..groups {
-                let mut v = _mm256_loadu_si256(sp.add(g * LANES) as *const __m256i);
-                if g == groups - 1 {
-                    v = _mm256_or_si256(v, mask);
-                }
-                let bits = _mm256_movemask_epi8(_mm256_cmpeq_epi16(v, bv)) as u32;
-                let cand = g * LANES + (bits.trailing_zeros() / 2) as usize;
-                k = if k == usize::MAX && bits != 0 { cand } else { k };
-            }
-            let k = if k == usize::MAX { 0 } else { k };
+            // The winner: the lowest lane index (group * 16 + position) among minimal lanes.
+            let at_best = _mm256_cmpeq_epi16(minv, _mm256_set1_epi16(best as i16));
+            let index = _mm256_add_epi16(_mm256_slli_epi16(first_group, 4), lane_iota);
+            let cand = _mm256_or_si256(index, _mm256_xor_si256(at_best, _mm256_set1_epi16(-1)));
+            let c128 = _mm_min_epu16(_mm256_castsi256_si128(cand), _mm256_extracti128_si256(cand, 1));
+            let k = (_mm_cvtsi128_si32(_mm_minpos_epu16(c128)) & 0xFFFF) as usize;
             let costs = std::slice::from_raw_parts(sp as *const u16, dp);
             let mut r = finish_u16(shape, costs, k);
             if let Some(t) = shape.uniqueness_threshold(r.cost) {
