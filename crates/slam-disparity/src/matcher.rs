@@ -304,17 +304,28 @@ struct Band<'a> {
 }
 
 impl Band<'_> {
-    /// Right row `y` as seen by the lanes: `out[j]` = right pixel `x_lo - radius + j - max_d`, clamped.
+    /// Right row `y` as seen by the lanes: `out[j]` = right pixel `x_lo - radius + j - max_d`, clamped
+    /// (border pixels replicated), built from slice copies.
     fn padded_right_row(&self, y: usize, out: &mut Vec<u8>) {
         let g = &self.geo;
         let row = self.right.row(y);
         let n = g.n_cols() + g.shape.dp - 1;
         let start = g.x_lo as i64 - g.radius as i64 - i64::from(g.max_d);
         out.clear();
-        out.extend((0..n as i64).map(|j| {
-            let x = (start + j).clamp(0, g.width as i64 - 1) as usize;
-            row.get(x).copied().unwrap_or(0)
-        }));
+        let (Some(&first), Some(&last)) = (row.first(), row.last()) else {
+            out.resize(n, 0);
+            return;
+        };
+        let w = row.len() as i64;
+        // Columns start..start + n: replicated left border, the image, replicated right border.
+        let left = (-start).clamp(0, n as i64) as usize;
+        out.resize(left, first);
+        let lo = start.clamp(0, w) as usize;
+        let hi = (start + n as i64).clamp(0, w) as usize;
+        if let Some(inside) = row.get(lo..hi.max(lo)) {
+            out.extend_from_slice(inside);
+        }
+        out.resize(n, last);
     }
 
     /// Adds row `y_add` (and removes row `y_sub`) to the column sums.
@@ -430,19 +441,13 @@ impl Band<'_> {
     ) {
         let g = self.geo;
         let p = self.params;
-        let m = 2 * g.radius + 1;
         s.right_cost.fill(u32::MAX);
         s.right_d.fill(i32::MIN);
-        // Pass 1: texture and uniqueness; survivors compete for their right pixel.
+        // Pass 1: uniqueness (untextured windows were never evaluated: `unique` is false there);
+        // survivors compete for their right pixel.
         s.pass.clear();
-        let mut tex_sum: u32 = s.tex_colsum.iter().take(m).sum();
         for (i, res) in wta.iter().enumerate() {
-            if i > 0 {
-                tex_sum = tex_sum + s.tex_colsum.get(i + m - 1).copied().unwrap_or(0)
-                    - s.tex_colsum.get(i - 1).copied().unwrap_or(0);
-            }
-            let textured = self.texture.is_none() || tex_sum >= p.texture_threshold;
-            let ok = textured && res.unique;
+            let ok = res.unique;
             s.pass.push(ok);
             let d = g.max_d - i32::from(res.k);
             let xr = (g.x_lo + i) as i64 - i64::from(d);
