@@ -35,6 +35,18 @@ pub struct RunArgs {
     /// Farthest depth used, metres (default: fx * baseline / 15, i.e. disparity >= 15 px).
     #[arg(long)]
     pub max_depth: Option<f32>,
+    /// Disparity noise, pixels: GICP covariances grow along each viewing ray by the depth
+    /// error it causes (0: plain plane covariances).
+    #[arg(long, default_value_t = OdometrySettings::default().disparity_sigma_px)]
+    pub disparity_sigma: f64,
+    /// Huber kernel of the frame-to-map registration, in registration voxels (0: plain least
+    /// squares); the registration converges without it first, then refines with it.
+    #[arg(long, default_value_t = 0.5)]
+    pub huber: f64,
+    /// Added to every disparity before back-projection, pixels (a rig's disparity offset or a
+    /// matcher's measured bias): depth = fx * baseline / (disparity + offset).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub disparity_offset: f64,
     /// Disparities searched (default: fx * baseline / 3 m rounded up to 16, 64..=128).
     #[arg(long)]
     pub num_disparities: Option<u32>,
@@ -87,6 +99,9 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         method: args.method.into(),
         voxel_m: args.voxel,
         max_depth_m: args.max_depth,
+        disparity_sigma_px: args.disparity_sigma,
+        disparity_offset_px: args.disparity_offset,
+        kernel: if args.huber > 0.0 { slam_icp::RobustKernel::Huber(args.huber) } else { slam_icp::RobustKernel::None },
         loop_closure: !args.no_loop_closure,
         ..OdometrySettings::default()
     };

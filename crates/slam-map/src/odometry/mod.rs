@@ -8,6 +8,7 @@
 
 mod keyframes;
 mod settings;
+mod stereo_noise;
 
 use std::time::{Duration, Instant};
 
@@ -16,10 +17,11 @@ use serde::Serialize;
 use slam_camera::{StereoFrame, StereoRig};
 use slam_cloud::{PointCloud, VoxelMode, voxel_downsample};
 use slam_disparity::{DisparityImage, Matcher};
-use slam_icp::{Method, PrepareSettings, PreparedCloud, Registration, RegistrationSettings, Workspace};
+use slam_icp::{Method, PrepareSettings, PreparedCloud, Registration, RegistrationSettings, RobustKernel, Workspace};
 
 pub use keyframes::Keyframe;
 pub use settings::OdometrySettings;
+pub use stereo_noise::StereoNoise;
 
 use crate::error::{Error, Result};
 use crate::pose_graph::{PoseGraph, PoseGraphSettings};
@@ -124,6 +126,17 @@ pub struct StereoOdometry {
     loops: Vec<LoopClosure>,
     /// The last frame's back-projected cloud (camera frame, before downsampling).
     last_cloud: PointCloud,
+}
+
+/// A robust kernel whose scale is given in voxels, with the scale in metres.
+fn kernel_in_metres(kernel: RobustKernel, voxel_m: f64) -> RobustKernel {
+    match kernel {
+        RobustKernel::None => RobustKernel::None,
+        RobustKernel::Huber(c) => RobustKernel::Huber(c * voxel_m),
+        RobustKernel::Cauchy(c) => RobustKernel::Cauchy(c * voxel_m),
+        RobustKernel::GemanMcClure(c) => RobustKernel::GemanMcClure(c * voxel_m),
+        RobustKernel::Tukey(c) => RobustKernel::Tukey(c * voxel_m),
+    }
 }
 
 /// Reorders a rotation-first 6x6 information into the pose graph's translation-first order.
@@ -268,7 +281,12 @@ impl StereoOdometry {
     }
 
     /// Back-projects the current disparity into a coloured camera-frame cloud.
-    fn frame_cloud(&self, frame: &StereoFrame) -> Result<PointCloud> {
+    fn frame_cloud(&mut self, frame: &StereoFrame) -> Result<PointCloud> {
+        let offset_px = self.settings.disparity_offset_px as f32;
+        if offset_px != 0.0 {
+            // NaN (invalid) stays NaN.
+            self.disparity.data_px.iter_mut().for_each(|d| *d += offset_px);
+        }
         let opts = slam_cloud::DisparityToCloud {
             min_depth_m: self.settings.min_depth_m,
             max_depth_m: self.max_depth_m(),
@@ -278,6 +296,28 @@ impl StereoOdometry {
         let mut cloud = slam_cloud::from_disparity(&self.disparity, &self.rig, Some(&frame.left), &opts)?;
         cloud.pixels = None;
         Ok(cloud)
+    }
+
+    /// The stereo noise model, when the registration uses it.
+    fn stereo_noise(&self, voxel_m: f32) -> Option<StereoNoise> {
+        (matches!(self.settings.method, Method::Gicp) && self.settings.disparity_sigma_px > 0.0).then(|| StereoNoise {
+            focal_baseline: self.rig.focal_baseline(),
+            disparity_sigma_px: self.settings.disparity_sigma_px,
+            plane_sigma_m: f64::from(voxel_m),
+        })
+    }
+
+    /// Prepares a downsampled frame cloud for registration; with the stereo noise model the
+    /// cloud gets its normals and covariances (kept for the local map).
+    fn prepare_frame(&self, mut down: PointCloud, voxel_m: f32) -> Result<(PointCloud, PreparedCloud)> {
+        let mut settings = self.prepare_settings(voxel_m);
+        if let Some(noise) = self.stereo_noise(voxel_m) {
+            noise.annotate(&mut down, settings.neighbours_k)?;
+            settings.covariances = false;
+            settings.normals = true;
+        }
+        let prepared = PreparedCloud::new(&down, &settings)?;
+        Ok((down, prepared))
     }
 
     fn prepare_settings(&self, voxel_m: f32) -> PrepareSettings {
@@ -295,11 +335,11 @@ impl StereoOdometry {
     fn registration_settings(&self, voxel_m: f32) -> RegistrationSettings {
         RegistrationSettings {
             method: self.settings.method,
-            max_correspondence_m: 3.0 * f64::from(voxel_m),
-            kernel: self.settings.kernel,
+            kernel: kernel_in_metres(self.settings.kernel, f64::from(voxel_m)),
             max_iterations: self.settings.max_iterations,
             rotation_eps_rad: 1e-5,
             translation_eps_m: 1e-3 * f64::from(voxel_m),
+            max_correspondence_m: 3.0 * f64::from(voxel_m),
             min_fitness: self.settings.min_fitness,
             degenerate_ratio: self.settings.degenerate_ratio,
             ..RegistrationSettings::default()
@@ -323,6 +363,11 @@ impl StereoOdometry {
             });
         }
         self.matcher.compute_into(&frame.left, &frame.right, &mut self.disparity)?;
+        self.process_disparity(frame, start)
+    }
+
+    /// The rest of [`StereoOdometry::process`] once `self.disparity` holds the frame's disparity.
+    fn process_disparity(&mut self, frame: &StereoFrame, start: Instant) -> Result<FrameReport> {
         let t_disparity = start.elapsed();
         let mut cloud = self.frame_cloud(frame)?;
         let voxel_m = match (self.voxel_m, self.max_depth_m) {
@@ -352,14 +397,22 @@ impl StereoOdometry {
                 (t_disparity, t_cloud, t_cloud),
             ));
         }
-        let source = PreparedCloud::new(&down, &self.prepare_settings(voxel_m))?;
+        let (down, source) = self.prepare_frame(down, voxel_m)?;
         let mut condition_ratio = 0.0;
         let (pose, fitness, rmse_m, iterations, registration) = match &self.target {
             None => (Isometry3::identity(), 1.0, 0.0, 0, None),
             Some(target) => {
                 let settings = self.registration_settings(voxel_m);
-                let reg =
-                    slam_icp::register_with_workspace(&source, target, &prediction, &settings, &mut self.workspace)?;
+                // A robust kernel narrows the basin of convergence (large residuals stop
+                // pulling): converge without it from the prediction first, then refine with it.
+                let start = if matches!(settings.kernel, RobustKernel::None) {
+                    prediction
+                } else {
+                    let plain = RegistrationSettings { kernel: RobustKernel::None, ..settings.clone() };
+                    slam_icp::register_with_workspace(&source, target, &prediction, &plain, &mut self.workspace)?
+                        .T_target_source
+                };
+                let reg = slam_icp::register_with_workspace(&source, target, &start, &settings, &mut self.workspace)?;
                 flags.degenerate = reg.degenerate;
                 condition_ratio = reg.condition_ratio;
                 flags.low_fitness = reg.low_fitness;
@@ -484,15 +537,33 @@ impl StereoOdometry {
 
     fn rebuild_local_map(&mut self, voxel_m: f32) -> Result<()> {
         let first = self.keyframes.len().saturating_sub(self.settings.local_map_keyframes.max(1));
+        let local = &self.keyframes[first..];
+        let total: usize = local.iter().map(|kf| kf.cloud.len()).sum();
         let mut merged = PointCloud::default();
-        merged.positions.reserve(self.keyframes[first..].iter().map(|kf| kf.cloud.len()).sum());
-        for kf in &self.keyframes[first..] {
-            // Positions only: the registration target needs no colours, and copying whole
-            // clouds just to move them would double the work.
+        merged.positions.reserve(total);
+        let mut settings = self.prepare_settings(voxel_m);
+        // Keyframe covariances (stereo noise along each keyframe's rays) move with the points.
+        let with_geometry = local.iter().all(|kf| kf.cloud.covariances.is_some() && kf.cloud.normals.is_some());
+        if with_geometry {
+            merged.normals = Some(Vec::with_capacity(total));
+            merged.covariances = Some(Vec::with_capacity(total));
+            settings.covariances = false;
+            settings.normals = true;
+        }
+        for kf in local {
+            // Positions (and geometry) only: the registration target needs no colours, and
+            // copying whole clouds just to move them would double the work.
             let t: Isometry3<f32> = nalgebra::convert(kf.T_world_keyframe);
             merged.positions.extend(kf.cloud.positions.iter().map(|p| t * p));
+            if let (Some(dst_n), Some(dst_c), Some(src_n), Some(src_c)) =
+                (merged.normals.as_mut(), merged.covariances.as_mut(), &kf.cloud.normals, &kf.cloud.covariances)
+            {
+                let r = t.rotation.to_rotation_matrix().into_inner();
+                dst_n.extend(src_n.iter().map(|n| r * n));
+                dst_c.extend(src_c.iter().map(|c| r * c * r.transpose()));
+            }
         }
-        self.target = Some(PreparedCloud::named(&merged, &self.prepare_settings(voxel_m), "local map")?);
+        self.target = Some(PreparedCloud::named(&merged, &settings, "local map")?);
         Ok(())
     }
 
@@ -526,6 +597,9 @@ impl StereoOdometry {
         let mut settings = self.registration_settings(voxel_m);
         settings.max_correspondence_m = (radius * 0.5).max(3.0 * f64::from(voxel_m));
         settings.max_iterations = 50;
+        // Verification measures the fit: plain least squares, so that a kernel cannot make a
+        // wrong place look good by ignoring what does not match.
+        settings.kernel = RobustKernel::None;
         let coarse =
             slam_icp::register_with_workspace(&cur.prepared, &old.prepared, &guess, &settings, &mut self.workspace)?;
         settings.max_correspondence_m = 2.0 * f64::from(voxel_m);
@@ -592,6 +666,53 @@ mod tests {
             odo.process(&seq.frame(i).unwrap().into_stereo_frame().unwrap()).unwrap();
         }
         odo
+    }
+
+    /// Worst translation error (metres) over the first `frames` frames of a preset at 320x240
+    /// when the odometry is fed the renderer's exact disparities (plus `shift_px`) instead of
+    /// matched ones.
+    fn exact_disparity_error(preset: Preset, frames: usize, shift_px: f32, settings: OdometrySettings) -> f64 {
+        let config = SimConfig { width: 320, height: 240, seed: 42, ..SimConfig::default() };
+        let seq = preset.sequence(&config).unwrap();
+        let mut odo = StereoOdometry::new(*seq.rig(), settings).unwrap();
+        let first_inv = seq.poses()[0].inverse();
+        let mut worst: f64 = 0.0;
+        for i in 0..frames {
+            let sim = seq.frame(i).unwrap();
+            let truth: Vec<f32> = sim.disparity_px.iter().map(|d| d + shift_px).collect();
+            let frame = sim.into_stereo_frame().unwrap();
+            odo.disparity = DisparityImage { width: frame.width(), height: frame.height(), data_px: truth };
+            let report = odo.process_disparity(&frame, Instant::now()).unwrap();
+            let error = (first_inv * seq.poses()[i]).inverse() * report.T_world_camera;
+            worst = worst.max(error.translation.vector.norm());
+        }
+        worst
+    }
+
+    #[test]
+    fn exact_disparities_give_millimetre_poses() {
+        // With the renderer's exact disparities the cloud, voxel, GICP and local-map stages
+        // alone must track the lateral and frontal runs to a few millimetres (matched
+        // disparities give about 10 mm here): what is left is the matcher's share.
+        let settings = OdometrySettings { loop_closure: false, ..OdometrySettings::default() };
+        for preset in [Preset::Lateral, Preset::Frontal] {
+            let worst = exact_disparity_error(preset, 12, 0.0, settings.clone());
+            eprintln!("{preset:?} with exact disparities: worst {:.2} mm", worst * 1e3);
+            assert!(worst < 0.004, "{preset:?}: {:.2} mm off with exact disparities", worst * 1e3);
+        }
+    }
+
+    #[test]
+    fn a_disparity_offset_scales_the_motion_as_depth_does() {
+        // Exact disparities shifted by -0.5 px: every depth grows by fx*b/(d-0.5) - fx*b/d, so
+        // the forward motion is overestimated ... unless `disparity_offset_px` adds the 0.5 back.
+        let base = OdometrySettings { loop_closure: false, ..OdometrySettings::default() };
+        let shifted = exact_disparity_error(Preset::Frontal, 10, -0.5, base.clone());
+        let corrected =
+            exact_disparity_error(Preset::Frontal, 10, -0.5, OdometrySettings { disparity_offset_px: 0.5, ..base });
+        eprintln!("shifted {:.2} mm, corrected {:.2} mm", shifted * 1e3, corrected * 1e3);
+        assert!(corrected < 0.004, "corrected: {:.2} mm", corrected * 1e3);
+        assert!(shifted > 3.0 * corrected, "shifted {:.2} mm vs corrected {:.2} mm", shifted * 1e3, corrected * 1e3);
     }
 
     #[test]

@@ -21,9 +21,18 @@ pub struct OdometrySettings {
     /// Back-project every k-th row and column only; `0`: chosen from the first frame so that a
     /// voxel at the median depth still spans about 4 sampled pixels (1..=4).
     pub pixel_step: u32,
+    /// Added to every matched disparity before back-projection, pixels: a rig's disparity
+    /// offset (Middlebury's `doffs`, the principal-point difference of the two cameras) or a
+    /// matcher's measured bias. `z = fx * b / (d + offset)`.
+    pub disparity_offset_px: f64,
+    /// Disparity noise of the stereo matcher, pixels (1 sigma): GICP covariances grow along
+    /// each viewing ray by the depth error it causes, `z^2 / (fx * b) * sigma`; 0 keeps plain
+    /// plane covariances. GICP only.
+    pub disparity_sigma_px: f64,
     /// Error metric of the frame-to-map registration.
     pub method: Method,
-    /// Robust kernel of the frame-to-map registration (scale in metres).
+    /// Robust kernel of the frame-to-map registration, its scale in registration voxels (the
+    /// voxel is scene-dependent, so a scale in metres could not suit rooms and roads alike).
     pub kernel: RobustKernel,
     /// Maximum Gauss-Newton/SVD iterations per registration.
     pub max_iterations: usize,
@@ -59,8 +68,10 @@ impl Default for OdometrySettings {
             max_depth_m: None,
             voxel_m: None,
             pixel_step: 0,
+            disparity_offset_px: 0.0,
+            disparity_sigma_px: 0.0,
             method: Method::Gicp,
-            kernel: RobustKernel::None,
+            kernel: RobustKernel::Huber(0.5),
             max_iterations: 30,
             local_map_keyframes: 5,
             keyframe_translation_m: None,
