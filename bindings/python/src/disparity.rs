@@ -21,6 +21,7 @@ fn params_from_args(
     lr_check_px: Option<f32>,
     speckle: Option<(u32, f32)>,
     subpixel: &str,
+    output_step: u32,
 ) -> PyResult<MatcherParams> {
     let prefilter_cap = u8::try_from(prefilter_cap)
         .map_err(|_| invalid(format!("prefilter_cap = {prefilter_cap}: expected 1..=63 grey levels")))?;
@@ -50,6 +51,7 @@ fn params_from_args(
         lr_check_px,
         speckle: speckle.map(|(max_size, max_diff_px)| SpeckleFilter { max_size, max_diff_px }),
         subpixel,
+        output_step,
     };
     params.validate().py()?;
     Ok(params)
@@ -91,7 +93,8 @@ impl PyMatcher {
     /// A matcher; defaults suit Middlebury and KITTI (window 9, 64 disparities, full validation).
     #[new]
     #[pyo3(signature = (*, window_size=9, min_disparity=0, num_disparities=64, prefilter="xsobel", prefilter_cap=31,
-        texture_threshold=10, uniqueness_ratio=15, lr_check_px=Some(1.0), speckle=Some((100, 2.0)), subpixel="equiangular"))]
+        texture_threshold=10, uniqueness_ratio=15, lr_check_px=Some(1.0), speckle=Some((100, 2.0)), subpixel="equiangular",
+        output_step=1))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         window_size: u32,
@@ -104,6 +107,7 @@ impl PyMatcher {
         lr_check_px: Option<f32>,
         speckle: Option<(u32, f32)>,
         subpixel: &str,
+        output_step: u32,
     ) -> PyResult<Self> {
         let params = params_from_args(
             window_size,
@@ -116,6 +120,7 @@ impl PyMatcher {
             lr_check_px,
             speckle,
             subpixel,
+            output_step,
         )?;
         Ok(Self { inner: Matcher::new(params).py()? })
     }
@@ -163,6 +168,7 @@ impl PyMatcher {
             Subpixel::Equiangular => "equiangular",
         };
         d.set_item("subpixel", sub)?;
+        d.set_item("output_step", p.output_step)?;
         Ok(d)
     }
 
@@ -191,11 +197,12 @@ impl PyMatcher {
 /// `prefilter` ('xsobel' | 'normalized' | 'none') with `prefilter_cap` (1..63),
 /// `texture_threshold` (0 disables), `uniqueness_ratio` (percent, 0 disables), `lr_check_px`
 /// (None disables), `speckle` ((max_size, max_diff_px) or None), `subpixel`
-/// ('equiangular' | 'parabola' | 'none'). The GIL is released while matching.
+/// ('equiangular' | 'parabola' | 'none'), `output_step` (compute only every k-th row and
+/// column; others NaN). The GIL is released while matching.
 #[pyfunction]
 #[pyo3(signature = (left, right, *, window_size=9, min_disparity=0, num_disparities=64, prefilter="xsobel",
     prefilter_cap=31, texture_threshold=10, uniqueness_ratio=15, lr_check_px=Some(1.0), speckle=Some((100, 2.0)),
-    subpixel="equiangular"))]
+    subpixel="equiangular", output_step=1))]
 #[allow(clippy::too_many_arguments)]
 pub fn disparity<'py>(
     py: Python<'py>,
@@ -211,6 +218,7 @@ pub fn disparity<'py>(
     lr_check_px: Option<f32>,
     speckle: Option<(u32, f32)>,
     subpixel: &str,
+    output_step: u32,
 ) -> PyResult<Bound<'py, PyArray2<f32>>> {
     let params = params_from_args(
         window_size,
@@ -223,6 +231,7 @@ pub fn disparity<'py>(
         lr_check_px,
         speckle,
         subpixel,
+        output_step,
     )?;
     let mut matcher = Matcher::new(params).py()?;
     compute(py, &mut matcher, left, right)

@@ -69,6 +69,21 @@ def test_matcher_reuse_and_layouts_agree(sim_pair):
     assert matcher.simd in {"Avx2", "Sse2", "Neon", "Scalar"}
 
 
+def test_output_step_computes_only_its_grid(sim_pair):
+    _, _, truth = sim_pair
+    plain = dict(num_disparities=32, lr_check_px=None, speckle=None)
+    full = slam_rs.disparity(truth.left, truth.right, **plain)
+    strided = slam_rs.disparity(truth.left, truth.right, output_step=2, **plain)
+    # Without the left-right check and speckle filter each grid pixel is decided by its own window.
+    np.testing.assert_array_equal(strided[::2, ::2], full[::2, ::2])
+    off_grid = np.ones(strided.shape, bool)
+    off_grid[::2, ::2] = False
+    assert np.isnan(strided[off_grid]).all()
+    assert slam_rs.Matcher(output_step=3).params["output_step"] == 3
+    with pytest.raises(slam_rs.InvalidInputError, match="output_step"):
+        slam_rs.Matcher(output_step=0)
+
+
 def test_colorize():
     d = np.array([[0.0, np.nan, 64.0]], dtype=np.float32)
     img = slam_rs.colorize_disparity(d, 64.0)

@@ -38,6 +38,7 @@ def disparity(
     lr_check_px: Optional[float] = 1.0,
     speckle: Optional[Tuple[int, float]] = (100, 2.0),
     subpixel: str = "equiangular",
+    output_step: int = 1,
 ) -> npt.NDArray[np.float32]:
     """Disparity of the left image in pixels, (H, W) float32, NaN where invalid."""
 
@@ -57,6 +58,7 @@ class Matcher:
         lr_check_px: Optional[float] = 1.0,
         speckle: Optional[Tuple[int, float]] = (100, 2.0),
         subpixel: str = "equiangular",
+        output_step: int = 1,
     ) -> None: ...
     def compute(self, left: _Image, right: _Image) -> npt.NDArray[np.float32]:
         """Disparity of the left image, (H, W) float32, NaN where invalid."""
