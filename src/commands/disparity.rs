@@ -58,6 +58,9 @@ pub struct MatcherArgs {
     /// Left-right consistency tolerance in pixels (negative disables).
     #[arg(long, default_value_t = 1.0)]
     pub lr_check: f32,
+    /// Compute only every k-th row and column (the other pixels are invalid): ~k^2 less work.
+    #[arg(long, default_value_t = 1)]
+    pub output_step: u32,
     /// Raw SAD: no prefilter, no validation, integer disparities.
     #[arg(long)]
     pub raw: bool,
@@ -69,6 +72,7 @@ impl MatcherArgs {
         if self.raw {
             return MatcherParams {
                 min_disparity: self.min_disparity,
+                output_step: self.output_step,
                 ..MatcherParams::raw(self.window, self.num_disparities)
             };
         }
@@ -80,6 +84,7 @@ impl MatcherArgs {
             texture_threshold: self.texture,
             lr_check_px: (self.lr_check >= 0.0).then_some(self.lr_check),
             subpixel: Subpixel::Equiangular,
+            output_step: self.output_step,
             ..MatcherParams::default()
         }
     }
