@@ -252,21 +252,7 @@ pub unsafe fn row_wta_sse2(shape: RowShape, colsum: &[u16], sums: &mut [u16], ou
             }
         }
         for (i, o) in out.iter_mut().enumerate() {
-            if !super::evaluates(eval, i) {
-                if i > 0 {
-                    let enter = cs.add((i + w - 1) * dp);
-                    let leave = cs.add((i - 1) * dp);
-                    for v in 0..vecs {
-                        let p = sp.add(v * 8) as *mut __m128i;
-                        let a = _mm_loadu_si128(enter.add(v * 8) as *const __m128i);
-                        let b = _mm_loadu_si128(leave.add(v * 8) as *const __m128i);
-                        _mm_storeu_si128(p, _mm_sub_epi16(_mm_add_epi16(_mm_loadu_si128(p), a), b));
-                    }
-                }
-                *o = WtaResult::SKIPPED;
-                continue;
-            }
-            let mut minv = _mm_set1_epi16(-1);
+            // Slide the window (the SSE2 fallback keeps sliding and the minimum in two loops).
             if i > 0 {
                 let enter = cs.add((i + w - 1) * dp);
                 let leave = cs.add((i - 1) * dp);
@@ -274,14 +260,16 @@ pub unsafe fn row_wta_sse2(shape: RowShape, colsum: &[u16], sums: &mut [u16], ou
                     let p = sp.add(v * 8) as *mut __m128i;
                     let a = _mm_loadu_si128(enter.add(v * 8) as *const __m128i);
                     let b = _mm_loadu_si128(leave.add(v * 8) as *const __m128i);
-                    let s = _mm_sub_epi16(_mm_add_epi16(_mm_loadu_si128(p), a), b);
-                    _mm_storeu_si128(p, s);
-                    minv = min_epu16_sse2(minv, masked(v, s));
+                    _mm_storeu_si128(p, _mm_sub_epi16(_mm_add_epi16(_mm_loadu_si128(p), a), b));
                 }
-            } else {
-                for v in 0..vecs {
-                    minv = min_epu16_sse2(minv, masked(v, _mm_loadu_si128(sp.add(v * 8) as *const __m128i)));
-                }
+            }
+            if !super::evaluates(eval, i) {
+                *o = WtaResult::SKIPPED;
+                continue;
+            }
+            let mut minv = _mm_set1_epi16(-1);
+            for v in 0..vecs {
+                minv = min_epu16_sse2(minv, masked(v, _mm_loadu_si128(sp.add(v * 8) as *const __m128i)));
             }
             let m = min_epu16_sse2(minv, _mm_shuffle_epi32(minv, 0b01_00_11_10));
             let m = min_epu16_sse2(m, _mm_shuffle_epi32(m, 0b10_11_00_01));
