@@ -122,6 +122,8 @@ pub struct StereoOdometry {
     frames: Vec<(usize, Isometry3<f64>, f64)>,
     last_pose: Isometry3<f64>,
     velocity: Isometry3<f64>,
+    /// Frames registered in a row (0 after a failure): the velocity is measured from 2 on.
+    tracked_frames: usize,
     graph: PoseGraph,
     loops: Vec<LoopClosure>,
     /// The last frame's back-projected cloud (camera frame, before downsampling).
@@ -191,6 +193,7 @@ impl StereoOdometry {
             frames: Vec::new(),
             last_pose: Isometry3::identity(),
             velocity: Isometry3::identity(),
+            tracked_frames: 0,
             graph: PoseGraph::new(),
             loops: Vec::new(),
             last_cloud: PointCloud::default(),
@@ -404,8 +407,9 @@ impl StereoOdometry {
             Some(target) => {
                 let settings = self.registration_settings(voxel_m);
                 // A robust kernel narrows the basin of convergence (large residuals stop
-                // pulling): converge without it from the prediction first, then refine with it.
-                let start = if matches!(settings.kernel, RobustKernel::None) {
+                // pulling): while the velocity is not measured yet (start, after a failure) the
+                // prediction may be far off, so converge without it first, then refine with it.
+                let start = if matches!(settings.kernel, RobustKernel::None) || self.tracked_frames >= 2 {
                     prediction
                 } else {
                     let plain = RegistrationSettings { kernel: RobustKernel::None, ..settings.clone() };
@@ -467,6 +471,7 @@ impl StereoOdometry {
         (t_disparity, t_cloud, t_registration): (Duration, Duration, Duration),
     ) -> FrameReport {
         self.velocity = if self.frames.is_empty() { Isometry3::identity() } else { self.last_pose.inverse() * pose };
+        self.tracked_frames = if flags.registration_failed { 0 } else { self.tracked_frames + 1 };
         self.last_pose = pose;
         if flags.loop_closure
             && let Some(kf) = self.keyframes.last()
