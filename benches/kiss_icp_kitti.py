@@ -12,7 +12,9 @@
 ms/frame: ours is the mean per-frame time of the whole pipeline (disparity, cloud,
 registration, map) and, separately, of registration + map; KISS-ICP's is the wall time of
 `register_frame` on a cloud already in memory (so only its registration + map part).
-Usage: python3 benches/kiss_icp_kitti.py [--data DIR] [--voxel M] [--keep DIR]
+`--disparity-offset PX` is passed to `slam-rs run`, so both odometries get the same corrected
+clouds.
+Usage: python3 benches/kiss_icp_kitti.py [--data DIR] [--voxel M] [--disparity-offset PX] [--keep DIR]
 (build first: cargo build --release -p slam-rs)
 """
 import argparse, json, os, subprocess, sys, tempfile, time
@@ -73,6 +75,8 @@ def main():
     ap.add_argument("--data", default=default_data, help="KITTI-layout clip with poses.txt")
     ap.add_argument("--voxel", type=float, default=None,
                     help="KISS-ICP voxel, metres (default: its own rule, max range / 100)")
+    ap.add_argument("--disparity-offset", type=float, default=0.0,
+                    help="pixels added to every disparity before back-projection (slam-rs run --disparity-offset)")
     ap.add_argument("--keep", default=None, help="keep clouds and trajectories in this folder")
     args = ap.parse_args()
     if not os.path.exists(EXE):
@@ -82,7 +86,8 @@ def main():
     clouds_dir, ours_dir = os.path.join(work, "clouds"), os.path.join(work, "ours")
 
     ours = json.loads(subprocess.check_output(
-        [EXE, "run", args.data, "--out", ours_dir, "--export-clouds", clouds_dir, "--json"]))
+        [EXE, "run", args.data, "--out", ours_dir, "--export-clouds", clouds_dir, "--json",
+         f"--disparity-offset={args.disparity_offset}"]))
     ours_drift, ours_ate, ours_final = evaluate(gt, os.path.join(ours_dir, "trajectory_kitti.txt"))
     ms = ours["mean_ms"]
 
@@ -107,7 +112,8 @@ def main():
 
     n_points = int(np.mean([len(c) for c in clouds]))
     print(f"KITTI {os.path.basename(os.path.normpath(args.data))}: {len(clouds)} frames, "
-          f"same clouds ({n_points} points/frame, depth <= {max_range:.1f} m)")
+          f"same clouds ({n_points} points/frame, range <= {max_range:.1f} m, "
+          f"disparity offset {args.disparity_offset:+.2f} px)")
     print("| odometry | voxel | drift | ATE RMSE | final-pose error | ms/frame registration+map | ms/frame end to end |")
     print("|---|---|---|---|---|---|---|")
     print(f"| slam-rs GICP, local map | {ours['voxel_m']:.3f} m | {ours_drift:.2f} % | {ours_ate:.3f} m | "
