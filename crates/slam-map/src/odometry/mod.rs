@@ -16,7 +16,7 @@ use nalgebra::{Isometry3, Matrix6};
 use serde::Serialize;
 use slam_camera::{StereoFrame, StereoRig};
 use slam_cloud::{PointCloud, VoxelMode, voxel_downsample};
-use slam_disparity::{DisparityImage, Matcher};
+use slam_disparity::{DisparityImage, Matcher, MatcherParams, SpeckleFilter};
 use slam_icp::{Method, PrepareSettings, PreparedCloud, Registration, RegistrationSettings, RobustKernel, Workspace};
 
 pub use keyframes::Keyframe;
@@ -225,7 +225,9 @@ impl StereoOdometry {
         &self.loops
     }
 
-    /// The disparity of the last frame.
+    /// The disparity of the last frame: after the first frame only on the grid of every
+    /// `pixel_step`-th row and column the cloud samples (NaN elsewhere), see
+    /// [`MatcherParams::output_step`].
     pub fn last_disparity(&self) -> &DisparityImage {
         &self.disparity
     }
@@ -279,6 +281,18 @@ impl StereoOdometry {
             self.pixel_step = ((voxel / (4.0 * footprint)).floor() as u32).clamp(1, 4);
         } else {
             self.pixel_step = self.settings.pixel_step;
+        }
+        // The cloud samples every k-th row and column: the matcher need not decide the others.
+        // Speckle regions are then counted on that grid, so their size limit shrinks by k^2.
+        if self.pixel_step > 1 && self.settings.matcher.output_step == 1 {
+            let step = self.pixel_step;
+            let speckle = self
+                .settings
+                .matcher
+                .speckle
+                .map(|s| SpeckleFilter { max_size: (s.max_size / (step * step)).max(1), ..s });
+            let params = MatcherParams { output_step: step, speckle, ..self.settings.matcher };
+            self.matcher = Matcher::new(params).map(|m| m.with_path(self.matcher.path()))?;
         }
         Ok(voxel)
     }
@@ -340,8 +354,8 @@ impl StereoOdometry {
             method: self.settings.method,
             kernel: kernel_in_metres(self.settings.kernel, f64::from(voxel_m)),
             max_iterations: self.settings.max_iterations,
-            rotation_eps_rad: 1e-5,
-            translation_eps_m: 1e-3 * f64::from(voxel_m),
+            rotation_eps_rad: 1e-4,
+            translation_eps_m: 1e-2 * f64::from(voxel_m),
             max_correspondence_m: 3.0 * f64::from(voxel_m),
             min_fitness: self.settings.min_fitness,
             degenerate_ratio: self.settings.degenerate_ratio,
