@@ -1,9 +1,8 @@
 //! Per-point covariances and normals from the k nearest neighbours in a kd-tree.
 //!
-//! Computed here (not in the cloud crate) because the registration target needs its
-//! kd-tree anyway: reusing it for the k-NN queries saves a second tree build.
+//! The regularisation (plane-to-plane model) belongs to registration; the neighbourhood
+//! statistics come from slam-cloud.
 
-use crate::kdtree::KdTree3;
 use nalgebra::{Matrix3, Point3, Vector3};
 
 /// Eigenvalue given to the normal direction of a regularised covariance (the two tangent
@@ -14,9 +13,8 @@ pub const GICP_EPSILON: f32 = 1e-3;
 /// where fewer than three neighbours exist).
 ///
 /// The neighbours come from slam-cloud's allocation-free k-NN tree walked in leaf order
-/// (about 1.5x faster than k-NN queries on `_tree` for k = 10); `_tree` is accepted for
-/// callers that already hold one and is not queried.
-pub fn knn_covariances(points: &[Point3<f32>], _tree: &KdTree3, k: usize) -> Vec<Matrix3<f32>> {
+/// (about 1.5x faster here than kiddo's k-NN queries for k = 10).
+pub fn knn_covariances(points: &[Point3<f32>], k: usize) -> Vec<Matrix3<f32>> {
     let Ok(knn) = slam_cloud::KnnTree::build(points) else { return vec![Matrix3::identity(); points.len()] };
     knn.map_all(points.len(), k, Matrix3::identity(), |_, nbrs| {
         slam_cloud::normals::neighbourhood_stats(points, nbrs).map_or(Matrix3::identity(), |(_, c)| c.cast::<f32>())

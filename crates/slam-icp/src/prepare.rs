@@ -134,7 +134,7 @@ impl Level {
                     settings.neighbours_k
                 )));
             }
-            let raw = knn_covariances(&points, &tree, settings.neighbours_k.min(n));
+            let raw = knn_covariances(&points, settings.neighbours_k.min(n));
             let (covs, nrms): (Vec<_>, Vec<_>) = raw.par_iter().map(regularise).unzip();
             let normals = if settings.normals { Some(nrms) } else { None };
             let covariances = if settings.covariances { Some(covs) } else { None };

@@ -9,7 +9,6 @@
 use nalgebra::{Matrix3, Point3, Vector3};
 use rayon::prelude::*;
 use slam_cloud::PointCloud;
-use slam_icp::KdTree3;
 use slam_icp::covariance::{knn_covariances, regularise};
 
 use crate::error::{Error, Result};
@@ -54,8 +53,7 @@ impl StereoNoise {
                 message: format!("{} points are too few for covariances; need at least 3", cloud.len()),
             });
         }
-        let tree = KdTree3::build(&cloud.positions)?;
-        let raw = knn_covariances(&cloud.positions, &tree, k.clamp(3, cloud.len()));
+        let raw = knn_covariances(&cloud.positions, k.clamp(3, cloud.len()));
         let (normals, covariances): (Vec<Vector3<f32>>, Vec<Matrix3<f32>>) = raw
             .par_iter()
             .zip(cloud.positions.par_iter())
