@@ -5,9 +5,11 @@
 //! and measured about 6x its 1-NN cost for k = 10. This tree is specialised for the
 //! "k neighbours of every point" workload instead: points are stored contiguously in leaf
 //! order (a leaf is one cache-friendly run), leaves hold up to [`LEAF_SIZE`] points, the
-//! search keeps the k best in a caller-owned sorted buffer and prunes with the incremental
+//! search keeps the k best in a caller-owned k-slot max-heap and prunes with the incremental
 //! squared distance to each cell, and whole-cloud queries walk the points in leaf order so
-//! that consecutive queries touch the same memory.
+//! that consecutive queries touch the same memory. On the Velodyne pair (1 thread) it answers
+//! 10-NN of every point 1.3-1.5x faster than kiddo and 1-NN 1.5-3.5x faster
+//! (`benches/kdtree_peers.py`).
 
 use nalgebra::Point3;
 use rayon::prelude::*;
@@ -34,6 +36,7 @@ struct Node {
     right: u32,
 }
 
+/// `Node::axis` of a leaf.
 const LEAF: u8 = 3;
 
 /// A static k-d tree over the finite points of a position list.
