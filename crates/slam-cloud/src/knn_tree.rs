@@ -23,7 +23,7 @@ pub const LEAF_SIZE: usize = 12;
 /// Subtrees with more points than this are built on two rayon tasks.
 const PARALLEL_BUILD_MIN: usize = 16_384;
 
-/// Whole-cloud queries are split into rayon tasks of at least this many points.
+/// Whole-cloud queries give each rayon task at least this many points.
 const QUERY_CHUNK: usize = 512;
 
 /// One node: a split (`axis` < 3, children `left`/`right`) or a leaf (`axis == LEAF`,
@@ -42,9 +42,7 @@ const LEAF: u8 = 3;
 /// A static k-d tree over the finite points of a position list.
 #[derive(Debug, Clone)]
 pub struct KnnTree {
-    /// Points in leaf order.
-    points: Vec<[f32; 3]>,
-    /// The same points as separate coordinate arrays (leaf scans vectorise over them).
+    /// Points in leaf order as separate coordinate arrays (leaf scans vectorise over them).
     xs: Vec<f32>,
     ys: Vec<f32>,
     zs: Vec<f32>,
@@ -52,6 +50,8 @@ pub struct KnnTree {
     original: Vec<u32>,
     /// Nodes; the root is node 0.
     nodes: Vec<Node>,
+    /// Length of the slice the tree was built from (non-finite points included).
+    input_len: usize,
 }
 
 /// The k best candidates of one query (a reusable buffer): a binary max-heap of k slots
@@ -155,29 +155,30 @@ impl KnnTree {
             return Err(Error::EmptyCloud { what: "building a k-NN tree".into() });
         }
         let nodes = build_subtree(&mut items, 0);
-        let points: Vec<[f32; 3]> = items.iter().map(|it| it.0).collect();
-        let order: Vec<u32> = items.iter().map(|it| it.1).collect();
-        let (xs, ys, zs) = (
-            points.iter().map(|p| p[0]).collect(),
-            points.iter().map(|p| p[1]).collect(),
-            points.iter().map(|p| p[2]).collect(),
-        );
-        Ok(Self { points, xs, ys, zs, original: order, nodes })
+        let coordinate = |a: usize| items.iter().map(|it| it.0[a]).collect();
+        let (xs, ys, zs) = (coordinate(0), coordinate(1), coordinate(2));
+        let original = items.iter().map(|it| it.1).collect();
+        Ok(Self { xs, ys, zs, original, nodes, input_len: positions.len() })
     }
 
     /// Number of indexed (finite) points.
     pub fn len(&self) -> usize {
-        self.points.len()
+        self.original.len()
     }
 
     /// Whether the tree holds no point (never true for a built tree).
     pub fn is_empty(&self) -> bool {
-        self.points.is_empty()
+        self.original.is_empty()
     }
 
     /// The indexed points' input indices, in the tree's (leaf) order.
     pub fn leaf_order(&self) -> &[u32] {
         &self.original
+    }
+
+    /// The indexed points in the tree's (leaf) order.
+    pub fn leaf_points(&self) -> impl Iterator<Item = [f32; 3]> + '_ {
+        self.xs.iter().zip(&self.ys).zip(&self.zs).map(|((&x, &y), &z)| [x, y, z])
     }
 
     /// Fills `buf` with the `k` nearest indexed points to `query`, nearest first.
@@ -210,32 +211,28 @@ impl KnnTree {
     /// Runs `f(input_index, neighbours)` for every indexed point with its `k` nearest
     /// neighbours (itself included, in no particular order), walking the points in leaf order on rayon, and returns
     /// the results in input order; points left out of the tree (non-finite) get `missing`.
-    /// `input_len` is the length of the slice the tree was built from.
-    pub fn map_all<T, F>(&self, input_len: usize, k: usize, missing: T, f: F) -> Vec<T>
+    pub fn map_all<T, F>(&self, k: usize, missing: T, f: F) -> Vec<T>
     where
         T: Clone + Send + Sync,
         F: Fn(usize, &[Neighbour]) -> T + Sync,
     {
-        let in_leaf_order: Vec<T> = self
-            .points
-            .par_chunks(QUERY_CHUNK)
-            .enumerate()
-            .flat_map_iter(|(chunk, pts)| {
-                let mut buf = KnnBuffer::with_capacity(k);
-                let mut nbrs = Vec::with_capacity(k);
-                let base = chunk * QUERY_CHUNK;
-                let f = &f;
-                pts.iter().enumerate().map(move |(j, &q)| {
-                    self.search_unsorted(q, k, &mut buf);
+        let in_leaf_order: Vec<T> = (0..self.len())
+            .into_par_iter()
+            .with_min_len(QUERY_CHUNK)
+            .map_init(
+                || (KnnBuffer::with_capacity(k), Vec::with_capacity(k)),
+                |(buf, nbrs), j| {
+                    let at = |c: &[f32]| c.get(j).copied().unwrap_or(f32::NAN);
+                    self.search_unsorted([at(&self.xs), at(&self.ys), at(&self.zs)], k, buf);
                     nbrs.clear();
                     nbrs.extend(
                         buf.unsorted().map(|(d, i)| Neighbour { index: self.input_index(i), distance_sq_m2: d }),
                     );
-                    f(self.input_index((base + j) as u32), &nbrs)
-                })
-            })
+                    f(self.input_index(j as u32), nbrs)
+                },
+            )
             .collect();
-        let mut out = vec![missing; input_len];
+        let mut out = vec![missing; self.input_len];
         for (value, &i) in in_leaf_order.into_iter().zip(&self.original) {
             if let Some(slot) = out.get_mut(i as usize) {
                 *slot = value;
@@ -426,7 +423,7 @@ mod tests {
         points[10] = Point3::new(0.0, f32::INFINITY, 0.0);
         let tree = KnnTree::build(&points).unwrap();
         assert_eq!(tree.len(), 2_999);
-        let nearest_other = tree.map_all(points.len(), 2, None, |i, nbrs| {
+        let nearest_other = tree.map_all(2, None, |i, nbrs| {
             assert_eq!(nbrs.len(), 2);
             assert!(nbrs.iter().any(|nb| nb.index == i && nb.distance_sq_m2 == 0.0), "a point is its own neighbour");
             nbrs.iter().find(|nb| nb.index != i).map(|nb| nb.distance_sq_m2)

@@ -27,9 +27,8 @@ type RadiusTree = std::result::Result<(ImmutableKdTree<f32, 3>, Vec<u32>), Strin
 /// indexes the original slice.
 pub struct NeighbourIndex {
     knn: KnnTree,
-    /// Finite points and their original indices, kept for the lazily built radius tree.
+    /// The radius-query tree, built on the first radius query.
     radius: OnceLock<RadiusTree>,
-    positions: Vec<[f32; 3]>,
 }
 
 impl std::fmt::Debug for NeighbourIndex {
@@ -45,7 +44,7 @@ impl NeighbourIndex {
     /// [`crate::Error::InvalidParameter`] beyond `u32::MAX` points.
     pub fn build(positions: &[Point3<f32>]) -> Result<Self> {
         let knn = KnnTree::build(positions)?;
-        Ok(Self { knn, radius: OnceLock::new(), positions: positions.iter().map(|p| [p.x, p.y, p.z]).collect() })
+        Ok(Self { knn, radius: OnceLock::new() })
     }
 
     /// Number of indexed (finite) points.
@@ -84,15 +83,15 @@ impl NeighbourIndex {
         T: Clone + Send + Sync,
         F: Fn(usize, &[Neighbour]) -> T + Sync,
     {
-        self.knn.map_all(self.positions.len(), k, missing, f)
+        self.knn.map_all(k, missing, f)
     }
 
     fn radius_tree(&self) -> Option<&(ImmutableKdTree<f32, 3>, Vec<u32>)> {
         self.radius
             .get_or_init(|| {
+                // Built over the k-NN tree's own (leaf-ordered) copy of the points.
                 let original = self.knn.leaf_order().to_vec();
-                let coords: Vec<[f32; 3]> =
-                    original.iter().map(|&i| self.positions.get(i as usize).copied().unwrap_or([0.0; 3])).collect();
+                let coords: Vec<[f32; 3]> = self.knn.leaf_points().collect();
                 ImmutableKdTree::new_from_slice(&coords).map(|t| (t, original)).map_err(|e| format!("{e:?}"))
             })
             .as_ref()

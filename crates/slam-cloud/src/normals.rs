@@ -57,16 +57,6 @@ fn check_k(cloud: &PointCloud, k: usize, what: &str) -> Result<()> {
     Ok(())
 }
 
-/// Runs `f` on every point with its k nearest neighbours (rayon, in the index's leaf order).
-fn for_each_neighbourhood<T: Clone + Send + Sync>(
-    index: &NeighbourIndex,
-    k: usize,
-    invalid: T,
-    f: impl Fn(usize, &[Neighbour]) -> T + Sync,
-) -> Vec<T> {
-    index.map_all(k, invalid, f)
-}
-
 /// Sets `cloud.covariances` to the covariance of each point's `k` nearest neighbours (the
 /// point included), metres squared, normalised by the neighbour count (no regularisation:
 /// registration applies its own). Non-finite points and neighbourhoods with fewer than three
@@ -81,7 +71,7 @@ pub fn estimate_covariances(cloud: &mut PointCloud, k: usize) -> Result<()> {
 pub fn estimate_covariances_with(cloud: &mut PointCloud, index: &NeighbourIndex, k: usize) -> Result<()> {
     check_k(cloud, k, "estimate_covariances")?;
     let positions = &cloud.positions;
-    let covs = for_each_neighbourhood(index, k, Matrix3::zeros(), |_, nbrs| {
+    let covs = index.map_all(k, Matrix3::zeros(), |_, nbrs| {
         neighbourhood_stats(positions, nbrs).map_or(Matrix3::zeros(), |(_, c)| c.cast::<f32>())
     });
     cloud.covariances = Some(covs);
@@ -107,7 +97,7 @@ pub fn estimate_normals_with(
 ) -> Result<()> {
     check_k(cloud, k, "estimate_normals")?;
     let positions = &cloud.positions;
-    let normals = for_each_neighbourhood(index, k, Vector3::zeros(), |i, nbrs| {
+    let normals = index.map_all(k, Vector3::zeros(), |i, nbrs| {
         let Some((_, cov)) = neighbourhood_stats(positions, nbrs) else { return Vector3::zeros() };
         let lambda = symmetric_eigenvalues(&cov)[0];
         let n = symmetric_eigenvector(&cov, lambda).cast::<f32>();

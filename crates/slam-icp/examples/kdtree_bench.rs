@@ -69,7 +69,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         });
         let knn_all_ms = best_ms(repeats, || {
-            let far = knn.map_all(points.len(), k, 0.0f32, |_, nbrs| {
+            let far = knn.map_all(k, 0.0f32, |_, nbrs| {
                 nbrs.iter().map(|n| n.distance_sq_m2).fold(0.0, f32::max)
             });
             checksum += far.iter().map(|&d| f64::from(d)).sum::<f64>();

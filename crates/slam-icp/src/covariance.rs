@@ -16,7 +16,7 @@ pub const GICP_EPSILON: f32 = 1e-3;
 /// (about 1.5x faster here than kiddo's k-NN queries for k = 10).
 pub fn knn_covariances(points: &[Point3<f32>], k: usize) -> Vec<Matrix3<f32>> {
     let Ok(knn) = slam_cloud::KnnTree::build(points) else { return vec![Matrix3::identity(); points.len()] };
-    knn.map_all(points.len(), k, Matrix3::identity(), |_, nbrs| {
+    knn.map_all(k, Matrix3::identity(), |_, nbrs| {
         slam_cloud::normals::neighbourhood_stats(points, nbrs).map_or(Matrix3::identity(), |(_, c)| c.cast::<f32>())
     })
 }
