@@ -126,10 +126,7 @@ fn build(
         for &v in &rows {
             row_points(v, &mut zs, &mut pos, &mut pix);
         }
-        let keep = |i: usize| i.is_multiple_of(opts.stride);
-        let pos: Vec<_> = pos.into_iter().enumerate().filter(|(i, _)| keep(*i)).map(|(_, p)| p).collect();
-        let pix: Vec<_> = pix.into_iter().enumerate().filter(|(i, _)| keep(*i)).map(|(_, p)| p).collect();
-        (pos, pix)
+        pos.into_iter().zip(pix).step_by(opts.stride).unzip()
     } else {
         let bands: Vec<(Vec<Point3<f32>>, Vec<u32>)> = rows
             .par_chunks(ROWS_PER_BAND)
