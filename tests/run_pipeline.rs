@@ -59,6 +59,30 @@ fn lateral_preset_drifts_little_and_writes_valid_outputs() {
 }
 
 #[test]
+fn a_soft_depth_limit_keeps_a_wall_at_the_limit_from_stalling_the_motion() {
+    // The frontal preset ends facing its back wall at about 4 m, the default depth limit: a hard
+    // cut keeps the wall's points whose noise brings them nearer, a camera-attached surface
+    // that holds the last frames back (measured: 69 mm final error, 5-8 mm steps instead of
+    // 25). The soft limit thins them out over a band instead (measured: 5.5 mm).
+    let dir = tempfile::tempdir().unwrap();
+    let common = ["run", "sim:frontal", "--json", "--no-loop-closure", "--out"];
+    let run_with = |taper: &str| {
+        let out = dir.path().join(taper);
+        let mut args: Vec<&str> = common.to_vec();
+        args.extend([out.to_str().unwrap(), "--depth-taper", taper]);
+        run(&args)
+    };
+    let (hard, soft) = (run_with("0"), run_with("0.25"));
+    let final_hard = metric(&hard, &["final_pose", "translation_m"]);
+    let final_soft = metric(&soft, &["final_pose", "translation_m"]);
+    let ate_soft = metric(&soft, &["ate", "translation_m", "rmse"]);
+    eprintln!("frontal: final error {:.1} mm hard cut, {:.1} mm soft limit", final_hard * 1e3, final_soft * 1e3);
+    assert!(final_soft < 0.015, "soft limit: final error {final_soft} m");
+    assert!(ate_soft < 0.009, "soft limit: ATE {ate_soft} m");
+    assert!(final_soft < 0.5 * final_hard, "soft {final_soft} m vs hard {final_hard} m");
+}
+
+#[test]
 fn kitti_clip_runs_with_bounded_drift() {
     let data = require_data!("kitti/straight_51");
     let dir = tempfile::tempdir().unwrap();

@@ -47,6 +47,11 @@ pub struct RunArgs {
     /// matcher's measured bias): depth = fx * baseline / (disparity + offset).
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub disparity_offset: f64,
+    /// Soft depth limit: registration points between (1 - t) and (1 + t) times the depth limit
+    /// are thinned out linearly instead of cut at it, so that a wall at the limit does not
+    /// stall the motion estimate (0: a hard cut).
+    #[arg(long, default_value_t = OdometrySettings::default().depth_taper)]
+    pub depth_taper: f32,
     /// Disparities searched (default: fx * baseline / 3 m rounded up to 16, 64..=128).
     #[arg(long)]
     pub num_disparities: Option<u32>,
@@ -103,6 +108,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         disparity_offset_px: args.disparity_offset,
         kernel: if args.huber > 0.0 { slam_icp::RobustKernel::Huber(args.huber) } else { slam_icp::RobustKernel::None },
         loop_closure: !args.no_loop_closure,
+        depth_taper: args.depth_taper,
         ..OdometrySettings::default()
     };
     settings.matcher.num_disparities = args.num_disparities.unwrap_or(auto_disp);

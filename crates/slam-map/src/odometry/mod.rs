@@ -130,6 +130,15 @@ pub struct StereoOdometry {
     last_cloud: PointCloud,
 }
 
+/// A uniform number in [0, 1) from a frame and point index (splitmix64).
+fn unit_hash(frame_index: usize, i: usize) -> f32 {
+    let mut z = ((frame_index as u64) << 32 ^ i as u64).wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 40) as f32 / (1u64 << 24) as f32
+}
+
 /// A robust kernel whose scale is given in voxels, with the scale in metres.
 fn kernel_in_metres(kernel: RobustKernel, voxel_m: f64) -> RobustKernel {
     match kernel {
@@ -177,6 +186,13 @@ impl StereoOdometry {
             return Err(Error::InvalidSetting {
                 name: "voxel_m",
                 message: format!("{v} must be a positive size in metres"),
+            });
+        }
+        let t = settings.depth_taper;
+        if !(0.0..1.0).contains(&t) {
+            return Err(Error::InvalidSetting {
+                name: "depth_taper",
+                message: format!("{t} must be a fraction of the depth limit in [0, 1)"),
             });
         }
         Ok(Self {
@@ -259,6 +275,33 @@ impl StereoOdometry {
         self.max_depth_m.unwrap_or((self.rig.focal_baseline() / 3.0) as f32)
     }
 
+    /// The farthest depth back-projected: the limit plus its soft band.
+    fn far_depth_m(&self) -> f32 {
+        self.max_depth_m() * (1.0 + self.settings.depth_taper)
+    }
+
+    /// Thins the registration points in the soft band around the depth limit: a point at depth
+    /// `z` stays with probability `((1 + t) L - z) / (2 t L)`, drawn from a hash of the frame
+    /// and point index (deterministic). A hard cut at a noisy depth keeps the points whose noise
+    /// happens to bring them nearer, a bias of about a noise sigma that moves with the camera; a
+    /// linear ramp of width `2 t L` shrinks it to about `sigma^2 / (t L)`.
+    fn taper_far_points(&self, down: &mut PointCloud, frame_index: usize) -> Result<()> {
+        let t = self.settings.depth_taper;
+        if t <= 0.0 {
+            // Back-projection already cut at the limit.
+            return Ok(());
+        }
+        let limit = self.max_depth_m();
+        let (near, far) = (limit * (1.0 - t), limit * (1.0 + t));
+        let keep: Vec<bool> = down
+            .positions
+            .iter()
+            .enumerate()
+            .map(|(i, p)| p.z <= near || (p.z < far && unit_hash(frame_index, i) < (far - p.z) / (far - near)))
+            .collect();
+        Ok(down.retain_mask(&keep)?)
+    }
+
     /// Resolves the scene-dependent sizes from the first frame's cloud: the depth limit
     /// `max(fx * b / 15, 1.5 * median depth)` (a 15 px disparity has a 1.7% depth error at
     /// 0.25 px matching noise; near scenes keep their background) and the voxel.
@@ -267,6 +310,7 @@ impl StereoOdometry {
         if self.max_depth_m.is_none() {
             let limit = ((self.rig.focal_baseline() / 15.0) as f32).max(1.5 * median.unwrap_or(0.0));
             self.max_depth_m = Some(limit);
+            let limit = self.far_depth_m();
             let keep: Vec<usize> = (0..cloud.len()).filter(|&i| cloud.positions[i].z <= limit).collect();
             if keep.len() < cloud.len() {
                 *cloud = cloud.select(&keep)?;
@@ -306,7 +350,7 @@ impl StereoOdometry {
         }
         let opts = slam_cloud::DisparityToCloud {
             min_depth_m: self.settings.min_depth_m,
-            max_depth_m: self.max_depth_m(),
+            max_depth_m: self.far_depth_m(),
             pixel_step: self.pixel_step,
             ..slam_cloud::DisparityToCloud::default()
         };
@@ -396,7 +440,9 @@ impl StereoOdometry {
         let down = if cloud.is_empty() {
             PointCloud::default()
         } else {
-            voxel_downsample(&cloud, voxel_m, VoxelMode::Centroid)?
+            let mut down = voxel_downsample(&cloud, voxel_m, VoxelMode::Centroid)?;
+            self.taper_far_points(&mut down, frame.index)?;
+            down
         };
         let t_cloud = start.elapsed();
         let registration_points = down.len();
@@ -662,8 +708,18 @@ impl StereoOdometry {
         let voxel = self.settings.map_voxel_m.or(self.voxel_m).unwrap_or(0.1);
         let mut map =
             VoxelMap::new(VoxelMapSettings { voxel_m: voxel, max_points_per_voxel: 1, merge_distance_m: voxel })?;
+        // Keyframe clouds reach into the soft band beyond the depth limit (for registration);
+        // the map keeps what lies within it.
+        let limit = self.max_depth_m();
         for kf in &self.keyframes {
-            map.insert(&kf.cloud, &kf.T_world_keyframe);
+            if self.settings.depth_taper > 0.0 {
+                let keep: Vec<bool> = kf.cloud.positions.iter().map(|p| p.z <= limit).collect();
+                let mut within = kf.cloud.clone();
+                within.retain_mask(&keep)?;
+                map.insert(&within, &kf.T_world_keyframe);
+            } else {
+                map.insert(&kf.cloud, &kf.T_world_keyframe);
+            }
         }
         let cloud = map.to_point_cloud(filter);
         Ok((map, cloud))
@@ -756,5 +812,46 @@ mod tests {
         look_alike.T_world_keyframe = drift;
         same.keyframes[1] = look_alike;
         assert!(same.verify_loop(0, 1, radius, voxel).unwrap().is_none(), "a different room was accepted as a loop");
+    }
+
+    #[test]
+    fn the_soft_depth_limit_thins_linearly_across_its_band() {
+        use nalgebra::Point3;
+        let rig =
+            *Preset::Frontal.sequence(&SimConfig { width: 320, height: 240, ..SimConfig::default() }).unwrap().rig();
+        let settings = OdometrySettings { max_depth_m: Some(4.0), depth_taper: 0.25, ..OdometrySettings::default() };
+        let odo = StereoOdometry::new(rig, settings).unwrap();
+        // 200k points at depths spread evenly over 2..6 m; the band is 3..5 m.
+        let n = 200_000;
+        let cloud = PointCloud::from_positions(
+            (0..n).map(|i| Point3::new(0.0, 0.0, 2.0 + 4.0 * (i as f32 + 0.5) / n as f32)).collect(),
+        );
+        let mut thinned = cloud.clone();
+        odo.taper_far_points(&mut thinned, 7).unwrap();
+        let count = |c: &PointCloud, lo: f32, hi: f32| c.positions.iter().filter(|p| p.z >= lo && p.z < hi).count();
+        assert_eq!(count(&thinned, 2.0, 3.0), count(&cloud, 2.0, 3.0), "points nearer than the band are all kept");
+        assert_eq!(count(&thinned, 5.0, 7.0), 0, "points beyond the band are all dropped");
+        // Kept fraction of each 0.25 m slice of the band: the ramp's value at its middle.
+        for k in 0..8 {
+            let (lo, hi) = (3.0 + 0.25 * k as f32, 3.25 + 0.25 * k as f32);
+            let kept = count(&thinned, lo, hi) as f64 / count(&cloud, lo, hi) as f64;
+            let expected = f64::from((5.0 - 0.5 * (lo + hi)) / 2.0);
+            assert!((kept - expected).abs() < 0.02, "slice {lo}..{hi} m: kept {kept:.3}, expected {expected:.3}");
+        }
+        // Deterministic per frame, different between frames.
+        let mut again = cloud.clone();
+        odo.taper_far_points(&mut again, 7).unwrap();
+        assert_eq!(again, thinned);
+        let mut other = cloud.clone();
+        odo.taper_far_points(&mut other, 8).unwrap();
+        assert_ne!(other, thinned);
+        // A taper of 1 or more (or negative, or NaN) is refused.
+        for bad in [1.0, -0.1, f32::NAN] {
+            let settings = OdometrySettings { depth_taper: bad, ..OdometrySettings::default() };
+            assert!(matches!(
+                StereoOdometry::new(rig, settings),
+                Err(Error::InvalidSetting { name: "depth_taper", .. })
+            ));
+        }
     }
 }

@@ -16,6 +16,12 @@ pub struct OdometrySettings {
     /// `None`: the depth of a 15 px disparity, `fx * baseline / 15`, where a 0.25 px matching
     /// error is a 1.7% depth error.
     pub max_depth_m: Option<f32>,
+    /// Width of the soft depth limit, as a fraction of `max_depth_m`: registration points
+    /// between `(1 - t)` and `(1 + t)` times the limit are kept with a probability falling
+    /// linearly from 1 to 0, so that a surface lying at the limit is not cut into a boundary
+    /// that moves with the camera (the noisy depths a hard cut selects pull the registration
+    /// towards zero motion). `0`: a hard cut.
+    pub depth_taper: f32,
     /// Voxel of the registration clouds, metres; `None`: median depth / 60 of the first frame.
     pub voxel_m: Option<f32>,
     /// Back-project every k-th row and column only; `0`: chosen from the first frame so that a
@@ -66,6 +72,7 @@ impl Default for OdometrySettings {
             matcher: MatcherParams::default(),
             min_depth_m: 0.3,
             max_depth_m: None,
+            depth_taper: 0.0,
             voxel_m: None,
             pixel_step: 0,
             disparity_offset_px: 0.0,
