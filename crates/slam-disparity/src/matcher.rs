@@ -22,7 +22,6 @@ struct BandScratch {
     wta: Vec<WtaResult>,
     right_cost: Vec<u32>,
     right_d: Vec<i32>,
-    pass: Vec<bool>,
     /// Which outputs of the row the winner search evaluates (textured and on the output grid).
     eval: Vec<bool>,
 }
@@ -441,45 +440,50 @@ impl Band<'_> {
     ) {
         let g = self.geo;
         let p = self.params;
-        s.right_cost.fill(u32::MAX);
-        s.right_d.fill(i32::MIN);
+        // Local slices: the stores below then cannot alias the scratch's own fields.
+        let right_cost = &mut s.right_cost[..];
+        let right_d = &mut s.right_d[..];
+        right_cost.fill(u32::MAX);
+        right_d.fill(i32::MIN);
+        // Output i is pixel x = x_lo + i with disparity d = max_d - k: its right pixel is
+        // x - d = (x_lo - max_d) + i + k.
+        let right_base = g.x_lo as i64 - i64::from(g.max_d);
         // Pass 1: uniqueness (untextured windows were never evaluated: `unique` is false there);
         // survivors compete for their right pixel.
-        s.pass.clear();
         for (i, res) in wta.iter().enumerate() {
-            let ok = res.unique;
-            s.pass.push(ok);
-            let d = g.max_d - i32::from(res.k);
-            let xr = (g.x_lo + i) as i64 - i64::from(d);
-            if ok
-                && let Some(xr) = usize::try_from(xr).ok().filter(|&v| v < g.width)
-                && res.cost < s.right_cost[xr]
-            {
-                s.right_cost[xr] = res.cost;
-                s.right_d[xr] = d;
+            let xr = right_base + i as i64 + i64::from(res.k);
+            if let Some(xr) = usize::try_from(xr).ok().filter(|&v| v < right_cost.len()) {
+                // Selects instead of a branch: which winner takes a right pixel is data-dependent.
+                let wins = res.unique && res.cost < right_cost[xr];
+                right_cost[xr] = if wins { res.cost } else { right_cost[xr] };
+                right_d[xr] = if wins { g.max_d - i32::from(res.k) } else { right_d[xr] };
             }
         }
-        for (rv, &rd) in r_row.iter_mut().zip(&s.right_d) {
-            if rd != i32::MIN {
-                *rv = rd as f32;
-            }
+        for (rv, &rd) in r_row.iter_mut().zip(right_d.iter()) {
+            *rv = if rd != i32::MIN { rd as f32 } else { *rv };
         }
         // Pass 2: left-right consistency and refinement.
-        for (i, (res, &ok)) in wta.iter().zip(&s.pass).enumerate() {
-            let x = g.x_lo + i;
-            c_row[x] = res.cost;
-            if !ok {
+        let n = wta.len();
+        let (Some(d_out), Some(c_out)) = (d_row.get_mut(g.x_lo..g.x_lo + n), c_row.get_mut(g.x_lo..g.x_lo + n)) else {
+            return;
+        };
+        for (i, ((res, d_px), c)) in wta.iter().zip(d_out.iter_mut()).zip(c_out.iter_mut()).enumerate() {
+            *c = res.cost;
+            if !res.unique {
                 continue;
             }
             let d = g.max_d - i32::from(res.k);
             if let Some(tol) = p.lr_check_px {
-                let xr = x as i64 - i64::from(d);
-                let rd = usize::try_from(xr).ok().and_then(|v| s.right_d.get(v)).copied().unwrap_or(i32::MIN);
+                let xr = right_base + i as i64 + i64::from(res.k);
+                let rd = usize::try_from(xr).ok().and_then(|v| right_d.get(v)).copied().unwrap_or(i32::MIN);
                 if rd == i32::MIN || (rd - d).abs() as f32 > tol {
                     continue;
                 }
             }
-            d_row[x] = d as f32 + subpixel_offset(p.subpixel, res);
+            *d_px = match p.subpixel {
+                Subpixel::None => d as f32,
+                mode => d as f32 + subpixel_offset(mode, res),
+            };
         }
     }
 }

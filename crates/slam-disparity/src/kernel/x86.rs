@@ -132,6 +132,111 @@ fn clear_near_lanes(bits: u32, base: usize, lanes: usize, k: usize) -> u32 {
 /// `dp` is a multiple of 16 and `1 <= d_count <= dp`; every cost fits `u16` below 0xFFFF.
 #[target_feature(enable = "avx2")]
 pub unsafe fn row_wta_avx2(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut [WtaResult], eval: &[bool]) {
+    // Up to 128 disparities the window sums stay in registers; beyond, they live in `sums`.
+    // SAFETY: the caller's contract is passed on unchanged.
+    unsafe {
+        match shape.dp / LANES {
+            1 => row_wta_avx2_in_registers::<1>(shape, colsum, out, eval),
+            2 => row_wta_avx2_in_registers::<2>(shape, colsum, out, eval),
+            3 => row_wta_avx2_in_registers::<3>(shape, colsum, out, eval),
+            4 => row_wta_avx2_in_registers::<4>(shape, colsum, out, eval),
+            5 => row_wta_avx2_in_registers::<5>(shape, colsum, out, eval),
+            6 => row_wta_avx2_in_registers::<6>(shape, colsum, out, eval),
+            7 => row_wta_avx2_in_registers::<7>(shape, colsum, out, eval),
+            8 => row_wta_avx2_in_registers::<8>(shape, colsum, out, eval),
+            _ => row_wta_avx2_in_memory(shape, colsum, sums, out, eval),
+        }
+    }
+}
+
+/// [`row_wta_avx2`] for exactly `G` groups of 16 lanes (`shape.dp == 16 G`), the window sums held
+/// in `G` registers instead of being stored and reloaded for every pixel.
+///
+/// # Safety
+/// As [`row_wta_avx2`], with `shape.dp == 16 G`.
+#[target_feature(enable = "avx2")]
+unsafe fn row_wta_avx2_in_registers<const G: usize>(
+    shape: RowShape,
+    colsum: &[u16],
+    out: &mut [WtaResult],
+    eval: &[bool],
+) {
+    let (dp, w) = (shape.dp, 2 * shape.radius + 1);
+    let cs = colsum.as_ptr();
+    let maskarr = pad_mask(shape);
+    // SAFETY: every pointer below stays inside colsum (columns < out.len() + 2 radius, dp = 16 G lanes each).
+    unsafe {
+        let mask = _mm256_loadu_si256(maskarr.as_ptr() as *const __m256i);
+        let mut acc = [_mm256_setzero_si256(); G];
+        for c in 0..w {
+            for (g, a) in acc.iter_mut().enumerate() {
+                *a = _mm256_add_epi16(*a, _mm256_loadu_si256(cs.add(c * dp + g * LANES) as *const __m256i));
+            }
+        }
+        for (i, o) in out.iter_mut().enumerate() {
+            if i > 0 {
+                let enter = cs.add((i + w - 1) * dp);
+                let leave = cs.add((i - 1) * dp);
+                for (g, a) in acc.iter_mut().enumerate() {
+                    let e = _mm256_loadu_si256(enter.add(g * LANES) as *const __m256i);
+                    let l = _mm256_loadu_si256(leave.add(g * LANES) as *const __m256i);
+                    *a = _mm256_sub_epi16(_mm256_add_epi16(*a, e), l);
+                }
+            }
+            if !super::evaluates(eval, i) {
+                *o = WtaResult::SKIPPED;
+                continue;
+            }
+            // The minimum over all lanes (the last group's padding never wins), then the first
+            // group holding it and its first lane there: ties go to the lowest lane index.
+            let last = _mm256_or_si256(acc[G - 1], mask);
+            let mut minv = last;
+            for a in &acc[..G - 1] {
+                minv = _mm256_min_epu16(minv, *a);
+            }
+            let m128 = _mm_min_epu16(_mm256_castsi256_si128(minv), _mm256_extracti128_si256(minv, 1));
+            let best = _mm256_set1_epi16(_mm_cvtsi128_si32(_mm_minpos_epu16(m128)) as i16);
+            let mut k = 0;
+            for (g, a) in acc.iter().enumerate() {
+                let v = if g == G - 1 { last } else { *a };
+                let hits = _mm256_movemask_epi8(_mm256_cmpeq_epi16(v, best)) as u32;
+                if hits != 0 {
+                    k = g * LANES + (hits.trailing_zeros() / 2) as usize;
+                    break;
+                }
+            }
+            // The lanes as memory, for the winner's neighbours.
+            let stash = acc;
+            let costs = std::slice::from_raw_parts(stash.as_ptr() as *const u16, dp);
+            let mut r = finish_u16(shape, costs, k);
+            if let Some(t) = shape.uniqueness_threshold(r.cost) {
+                let tv = _mm256_set1_epi16(t.min(0xFFFE) as u16 as i16);
+                let zero = _mm256_setzero_si256();
+                let mut far = 0u32;
+                for (g, a) in acc.iter().enumerate() {
+                    let v = if g == G - 1 { _mm256_or_si256(*a, mask) } else { *a };
+                    let le = _mm256_movemask_epi8(_mm256_cmpeq_epi16(_mm256_subs_epu16(v, tv), zero)) as u32;
+                    far |= le & !near_bits(g * LANES, k);
+                }
+                r.unique = far == 0;
+            }
+            *o = r;
+        }
+    }
+}
+
+/// [`row_wta_avx2`] for any multiple of 16 lanes, the window sums in `sums`.
+///
+/// # Safety
+/// As [`row_wta_avx2`].
+#[target_feature(enable = "avx2")]
+unsafe fn row_wta_avx2_in_memory(
+    shape: RowShape,
+    colsum: &[u16],
+    sums: &mut [u16],
+    out: &mut [WtaResult],
+    eval: &[bool],
+) {
     let (dp, w) = (shape.dp, 2 * shape.radius + 1);
     let groups = dp / LANES;
     let cs = colsum.as_ptr();
