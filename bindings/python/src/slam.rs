@@ -9,6 +9,7 @@ use numpy::{PyArray1, PyArray2, PyArray3};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use slam_camera::{Pose, StereoFrame, StereoRig, StereoSource, Trajectory, TrajectoryFormat};
+use slam_icp::RobustKernel;
 use slam_map::odometry::{FrameReport, OdometrySettings, StereoOdometry};
 use slam_map::voxel_map::ExportFilter;
 use slam_map::{EvalSettings, TrajectoryMetrics};
@@ -27,6 +28,35 @@ fn auto_num_disparities(rig: &StereoRig) -> u32 {
     ((rig.focal_baseline() / 3.0 / 16.0).ceil() * 16.0).clamp(64.0, 128.0) as u32
 }
 
+/// The registration refinements `Slam` and `run` take as keywords (the `slam-rs run` flags
+/// `--huber`, `--disparity-offset`, `--depth-taper`).
+#[derive(Debug, Clone, Copy)]
+struct Refinements {
+    /// Huber kernel scale in registration voxels; 0: plain least squares.
+    huber: f64,
+    /// Added to every disparity before back-projection, pixels.
+    disparity_offset: f64,
+    /// Soft depth limit band, a fraction of the depth limit; 0: a hard cut.
+    depth_taper: f32,
+}
+
+impl Refinements {
+    /// Writes these into `s`; a non-finite or negative kernel, or a non-finite offset, is an error
+    /// (the taper is checked by the pipeline itself).
+    fn apply(self, s: &mut OdometrySettings) -> PyResult<()> {
+        if !(self.huber.is_finite() && self.huber >= 0.0) {
+            return Err(invalid(format!("huber = {} must be a non-negative number of voxels", self.huber)));
+        }
+        if !self.disparity_offset.is_finite() {
+            return Err(invalid(format!("disparity_offset = {} must be finite", self.disparity_offset)));
+        }
+        s.kernel = if self.huber > 0.0 { RobustKernel::Huber(self.huber) } else { RobustKernel::None };
+        s.disparity_offset_px = self.disparity_offset;
+        s.depth_taper = self.depth_taper;
+        Ok(())
+    }
+}
+
 /// Pipeline settings from the keyword arguments shared by `Slam` and `run`.
 #[allow(clippy::too_many_arguments)]
 fn settings(
@@ -39,6 +69,7 @@ fn settings(
     max_iterations: usize,
     local_map_keyframes: usize,
     min_fitness: f64,
+    refinements: Refinements,
 ) -> PyResult<OdometrySettings> {
     let mut s = OdometrySettings {
         method: parse_method(method)?,
@@ -51,6 +82,7 @@ fn settings(
         ..OdometrySettings::default()
     };
     s.matcher.num_disparities = num_disparities.unwrap_or_else(|| auto_num_disparities(rig));
+    refinements.apply(&mut s)?;
     Ok(s)
 }
 
@@ -88,10 +120,12 @@ pub struct PySlam {
 impl PySlam {
     /// A pipeline for frames of `rig` (a `StereoRig`). `voxel` (metres) defaults to the first
     /// frame's median depth / 60; `max_depth` to `fx * baseline / 3`; `num_disparities` to
-    /// `fx * baseline / 3 m` rounded up to 16 within 64..128.
+    /// `fx * baseline / 3 m` rounded up to 16 within 64..128. `huber` (voxels, 0: none),
+    /// `disparity_offset` (pixels) and `depth_taper` (0: a hard depth cut) are the `slam-rs run`
+    /// flags of the same names.
     #[new]
     #[pyo3(signature = (rig, *, method="gicp", voxel=None, max_depth=None, num_disparities=None, loop_closure=true,
-        max_iterations=30, local_map_keyframes=5, min_fitness=0.3))]
+        max_iterations=30, local_map_keyframes=5, min_fitness=0.3, huber=0.5, disparity_offset=0.0, depth_taper=0.0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         rig: PyRef<'_, PyStereoRig>,
@@ -103,6 +137,9 @@ impl PySlam {
         max_iterations: usize,
         local_map_keyframes: usize,
         min_fitness: f64,
+        huber: f64,
+        disparity_offset: f64,
+        depth_taper: f32,
     ) -> PyResult<Self> {
         let rig = rig.inner;
         let s = settings(
@@ -115,6 +152,7 @@ impl PySlam {
             max_iterations,
             local_map_keyframes,
             min_fitness,
+            Refinements { huber, disparity_offset, depth_taper },
         )?;
         Ok(Self { inner: StereoOdometry::new(rig, s).py()?, next_index: 0 })
     }
@@ -293,7 +331,7 @@ fn open_input(input: &Bound<'_, PyAny>) -> PyResult<Box<dyn StereoSource>> {
 /// or None.
 #[pyfunction]
 #[pyo3(signature = (input, out=None, *, method="gicp", voxel=None, max_depth=None, num_disparities=None,
-    loop_closure=true, max_frames=None))]
+    loop_closure=true, max_frames=None, huber=0.5, disparity_offset=0.0, depth_taper=0.0))]
 #[allow(clippy::too_many_arguments)]
 pub fn run<'py>(
     py: Python<'py>,
@@ -305,6 +343,9 @@ pub fn run<'py>(
     num_disparities: Option<u32>,
     loop_closure: bool,
     max_frames: Option<usize>,
+    huber: f64,
+    disparity_offset: f64,
+    depth_taper: f32,
 ) -> PyResult<Bound<'py, PyDict>> {
     let mut source = open_input(input)?;
     let defaults = OdometrySettings::default();
@@ -318,6 +359,7 @@ pub fn run<'py>(
         defaults.max_iterations,
         defaults.local_map_keyframes,
         defaults.min_fitness,
+        Refinements { huber, disparity_offset, depth_taper },
     )?;
     let num_disparities = s.matcher.num_disparities;
     let result = py.detach(|| run_source(source.as_mut(), s, max_frames)).py()?;

@@ -60,3 +60,23 @@ def test_run_rejects_unknown_input(tmp_path):
         slam_rs.run(str(tmp_path / "nothing"))
     with pytest.raises(slam_rs.InvalidInputError):
         slam_rs.run(42)
+
+
+def test_refinement_keywords_reach_the_pipeline(lateral):
+    # A positive disparity offset shortens every depth, and with it every lateral motion; the
+    # soft depth limit and a plain kernel still track the preset.
+    def travelled(result):
+        t = result["trajectory"][:, :3, 3]
+        return np.linalg.norm(np.diff(t, axis=0), axis=1).sum()
+
+    base = slam_rs.run(lateral, loop_closure=False)
+    shifted = slam_rs.run(lateral, loop_closure=False, disparity_offset=1.0)
+    assert travelled(shifted) < 0.97 * travelled(base), (travelled(shifted), travelled(base))
+    soft = slam_rs.run(lateral, loop_closure=False, depth_taper=0.25, huber=0.0)
+    assert soft["metrics"]["ate"]["translation_m"]["rmse"] < 0.05
+    slam = slam_rs.Slam(lateral.rig, depth_taper=0.25, disparity_offset=0.1)
+    f = next(iter(lateral))
+    assert slam.process(f.left, f.right)["index"] == 0
+    for bad in [dict(huber=-1.0), dict(disparity_offset=float("nan")), dict(depth_taper=1.5)]:
+        with pytest.raises(slam_rs.InvalidInputError):
+            slam_rs.Slam(lateral.rig, **bad)

@@ -365,6 +365,9 @@ class Slam:
         max_iterations: int = 30,
         local_map_keyframes: int = 5,
         min_fitness: float = 0.3,
+        huber: float = 0.5,
+        disparity_offset: float = 0.0,
+        depth_taper: float = 0.0,
     ) -> None: ...
     def process(self, left: _Image, right: _Image, timestamp: Optional[float] = None) -> dict:
         """Frame report: index, timestamp_s, pose (4, 4), points, fitness, rmse_m, flags, timings."""
@@ -392,6 +395,9 @@ def run(
     num_disparities: Optional[int] = None,
     loop_closure: bool = True,
     max_frames: Optional[int] = None,
+    huber: float = 0.5,
+    disparity_offset: float = 0.0,
+    depth_taper: float = 0.0,
 ) -> dict:
     """The whole pipeline over a KITTI/stereo folder, a ROS 2 bag, "sim:<preset>" or a sequence object."""
 
