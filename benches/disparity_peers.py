@@ -54,6 +54,17 @@ def read_pfm(path):
     return np.flipud(data).copy()
 
 
+def motorcycle_640x480():
+    """The centred 640x480 crop (x 50..690, y 10..490) of scikit-image's Motorcycle: grey left,
+    grey right, float32 ground-truth disparity."""
+    import skimage.data
+
+    ml, mr, mgt = skimage.data.stereo_motorcycle()
+    crop = (slice(10, 490), slice(50, 690))
+    grey = lambda im: np.ascontiguousarray(cv2.cvtColor(im[crop], cv2.COLOR_RGB2GRAY))
+    return grey(ml), grey(mr), mgt[crop].astype(np.float32)
+
+
 def metrics(est, gt):
     valid_gt = np.isfinite(gt) & (gt > 0)
     valid_est = np.isfinite(est)
@@ -116,16 +127,10 @@ def main():
                            "disparity_bench"], cwd=ROOT)
     binary = os.path.join(ROOT, "target", "release", "examples", "disparity_bench")
 
-    import skimage.data
-
     tmp = tempfile.mkdtemp(prefix="disparity_peers_")
     inputs = []  # (name, left_grey, right_grey, gt or None, ndisp)
-    ml, mr, mgt = skimage.data.stereo_motorcycle()
-    y0, x0 = 10, 50
-    crop = (slice(y0, y0 + 480), slice(x0, x0 + 640))
-    gt = mgt[crop].astype(np.float32)
-    inputs.append(("motorcycle 640x480", cv2.cvtColor(ml[crop], cv2.COLOR_RGB2GRAY),
-                   cv2.cvtColor(mr[crop], cv2.COLOR_RGB2GRAY), gt, 64, None, None))
+    left, right, gt = motorcycle_640x480()
+    inputs.append(("motorcycle 640x480", left, right, gt, 64, None, None))
     mb = os.path.join(args.data, "middlebury")
     for name, lf, gf, scale, nd in [("tsukuba", "left.ppm", "disp_left.pgm", 16.0, 16),
                                     ("cones", "left.png", "disp_left.png", 4.0, 64),

@@ -24,31 +24,9 @@ import sys
 import tempfile
 import time
 
-
-def ensure(pkg, module):
-    try:
-        __import__(module)
-    except ImportError:
-        subprocess.check_call([sys.executable, "-m", "pip", "install", "-q", pkg])
-
-
-ensure("opencv-python-headless", "cv2")
-ensure("scikit-image", "skimage")
-
-import cv2  # noqa: E402
-import numpy as np  # noqa: E402
-import skimage.data  # noqa: E402
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def read_pfm(path):
-    with open(path, "rb") as f:
-        assert f.readline().strip() == b"Pf"
-        w, h = map(int, f.readline().split())
-        scale = float(f.readline())
-        data = np.frombuffer(f.read(), dtype="<f4" if scale < 0 else ">f4").reshape(h, w)
-    return np.flipud(data).copy()
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+# Installs the peers it needs and provides the shared input and PFM reader.
+from disparity_peers import ROOT, cv2, motorcycle_640x480, np, read_pfm  # noqa: E402
 
 
 def main():
@@ -66,10 +44,7 @@ def main():
                            "disparity_bench"], cwd=ROOT)
     binary = os.path.join(ROOT, "target", "release", "examples", "disparity_bench")
 
-    ml, mr, _ = skimage.data.stereo_motorcycle()
-    crop = (slice(10, 490), slice(50, 690))
-    left = np.ascontiguousarray(cv2.cvtColor(ml[crop], cv2.COLOR_RGB2GRAY))
-    right = np.ascontiguousarray(cv2.cvtColor(mr[crop], cv2.COLOR_RGB2GRAY))
+    left, right, _ = motorcycle_640x480()
     h, w = left.shape
     lp, rp, pfm = (os.path.join(tmp, n) for n in ("left.png", "right.png", "ours.pfm"))
     cv2.imwrite(lp, left)
