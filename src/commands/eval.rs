@@ -87,5 +87,8 @@ pub fn print_metrics(m: &TrajectoryMetrics) {
         "drift                  {:.3} %, {:.4} deg/m over {} segments",
         m.drift.translation_pct, m.drift.rotation_deg_per_m, m.drift.segments
     );
-    println!("final pose error       {:.4} m, {:.4} deg", m.final_pose.translation_m, m.final_pose.rotation_deg);
+    println!(
+        "final pose error       {:.4} m ({:.2} % of the path), {:.4} deg",
+        m.final_pose.translation_m, m.final_pose.translation_pct_of_path, m.final_pose.rotation_deg
+    );
 }

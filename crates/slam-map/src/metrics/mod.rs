@@ -69,6 +69,9 @@ pub struct FinalPoseError {
     pub translation_m: f64,
     /// Rotation error, degrees.
     pub rotation_deg: f64,
+    /// Translation error as a percentage of the ground-truth path length (0 for a path of zero
+    /// length): the end-point drift, the measure of the original work's 7-9 %.
+    pub translation_pct_of_path: f64,
 }
 
 /// Every trajectory metric of one run; serialises to JSON for `report.json`.
@@ -125,7 +128,10 @@ pub fn final_pose_error(estimate: &[Isometry3<f64>], gt: &[Isometry3<f64>]) -> R
     check_pair("final pose error", estimate, gt, 2)?;
     let last = estimate.len() - 1;
     let e = relative_error(&estimate[0], &estimate[last], &gt[0], &gt[last]);
-    Ok(FinalPoseError { translation_m: e.translation.vector.norm(), rotation_deg: angle_deg(&e) })
+    let translation_m = e.translation.vector.norm();
+    let path_m = path_length(gt);
+    let translation_pct_of_path = if path_m > 0.0 { 100.0 * translation_m / path_m } else { 0.0 };
+    Ok(FinalPoseError { translation_m, rotation_deg: angle_deg(&e), translation_pct_of_path })
 }
 
 /// Computes every metric of [`TrajectoryMetrics`] (needs at least 2 poses, more than

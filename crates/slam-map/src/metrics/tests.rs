@@ -53,6 +53,8 @@ fn scaled_straight_line_has_five_percent_drift_and_known_ate() {
     assert_eq!(m.rpe_per_distance.translation.count, 10);
     assert!((m.final_pose.translation_m - 0.5).abs() < 1e-12);
     assert!(m.final_pose.rotation_deg.abs() < 1e-9);
+    // 0.5 m off after 10 m of path: 5 % end-point drift.
+    assert!((m.final_pose.translation_pct_of_path - 5.0).abs() < 1e-9);
     // Sim3 undoes the scale exactly.
     let sim = ate(&est, &gt, Alignment::Sim3).unwrap();
     assert!(sim.translation_m.max < 1e-9);
