@@ -53,7 +53,7 @@ fn lateral_preset_drifts_little_and_writes_valid_outputs() {
     let drift = metric(&r, &["drift", "translation_pct"]);
     let final_m = metric(&r, &["final_pose", "translation_m"]);
     eprintln!("lateral 320x240x20: drift {drift:.3}% final {final_m:.4} m");
-    // Measured 2.36 % (14.6 mm final): 20 frames at 320x240 are a short, noisy run.
+    // Measured 2.44 % (15.6 mm final): 20 frames at 320x240 are a short, noisy run.
     assert!(drift < 2.8, "lateral drift {drift}%");
     check_outputs(dir.path(), 20);
 }
@@ -90,8 +90,8 @@ fn kitti_clip_runs_with_bounded_drift() {
     assert_eq!(r["frames"], 51);
     let drift = metric(&r, &["drift", "translation_pct"]);
     eprintln!("KITTI straight_51: drift {drift:.3}% ATE {:.3} m", metric(&r, &["ate", "translation_m", "rmse"]));
-    // Measured 1.59 % (ATE 0.25 m). The matched disparities of this clip read about 0.15 px
-    // short, which stretches every motion by ~1.4 %; `--disparity-offset 0.15` gives 0.75 %.
+    // Measured 1.40 % (ATE 0.22 m). The matched disparities of this clip read about 0.15 px
+    // short, which stretches the motion by ~1.4 %; `--disparity-offset 0.15` gives 0.87 %.
     assert!(drift < 2.0, "KITTI drift {drift}%");
     check_outputs(dir.path(), 51);
 }
@@ -147,8 +147,9 @@ fn loop_closure_on_the_circle_preset_cuts_the_error() {
     // Measured 8.2 mm / 0.17 deg (the goal: 1 cm / 0.2 deg).
     assert!(final_closed < 0.012, "final error {final_closed} m after loop closure");
     assert!(rot_closed < 0.22, "final rotation {rot_closed} deg after loop closure");
-    // Measured ATE 0.047 m with loops vs 0.074 m without.
-    assert!(ate_closed < 0.06 && ate_closed < ate_open, "loop closure ATE {ate_closed} vs odometry {ate_open}");
+    // Measured ATE 0.022 m with loops vs 0.059 m without (0.049 / 0.066 before the
+    // coarse-to-fine start).
+    assert!(ate_closed < 0.04 && ate_closed < ate_open, "loop closure ATE {ate_closed} vs odometry {ate_open}");
     assert!(rot_closed < 0.5 * rot_open, "final rotation {rot_closed} vs {rot_open} deg");
     assert!(open["loop_closures"].as_array().unwrap().is_empty());
 }

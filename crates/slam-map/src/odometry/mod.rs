@@ -118,6 +118,11 @@ pub struct StereoOdometry {
     keyframes: Vec<Keyframe>,
     /// Local map in the world frame, prepared as a registration target.
     target: Option<PreparedCloud>,
+    /// The local map's merged cloud, kept to build [`Self::coarse_target`] on demand.
+    target_cloud: PointCloud,
+    /// The local map with coarser pyramid levels (4 and 2 voxels), built when a frame has no
+    /// measured velocity to start from; dropped when the local map changes.
+    coarse_target: Option<PreparedCloud>,
     /// Per processed frame: its keyframe and `T_keyframe_frame`.
     frames: Vec<(usize, Isometry3<f64>, f64)>,
     last_pose: Isometry3<f64>,
@@ -206,6 +211,8 @@ impl StereoOdometry {
             pixel_step: 1,
             keyframes: Vec::new(),
             target: None,
+            target_cloud: PointCloud::default(),
+            coarse_target: None,
             frames: Vec::new(),
             last_pose: Isometry3::identity(),
             velocity: Isometry3::identity(),
@@ -381,6 +388,24 @@ impl StereoOdometry {
         Ok((down, prepared))
     }
 
+    /// [`Self::prepare_settings`] with coarser levels at 4 and 2 voxels.
+    fn pyramid_settings(&self, voxel_m: f32) -> PrepareSettings {
+        PrepareSettings { pyramid_factors: vec![4.0, 2.0], ..self.prepare_settings(voxel_m) }
+    }
+
+    /// Builds the local map with its coarse levels, on first use after each local-map change.
+    fn ensure_coarse_target(&mut self, voxel_m: f32) -> Result<()> {
+        if self.coarse_target.is_none() {
+            let mut settings = self.pyramid_settings(voxel_m);
+            if self.target_cloud.covariances.is_some() && self.target_cloud.normals.is_some() {
+                settings.covariances = false;
+                settings.normals = true;
+            }
+            self.coarse_target = Some(PreparedCloud::named(&self.target_cloud, &settings, "local map")?);
+        }
+        Ok(())
+    }
+
     fn prepare_settings(&self, voxel_m: f32) -> PrepareSettings {
         PrepareSettings {
             voxel_m: Some(voxel_m),
@@ -462,19 +487,39 @@ impl StereoOdometry {
         }
         let (down, source) = self.prepare_frame(down, voxel_m)?;
         let mut condition_ratio = 0.0;
-        let (pose, fitness, rmse_m, iterations, registration) = match &self.target {
-            None => (Isometry3::identity(), 1.0, 0.0, 0, None),
-            Some(target) => {
+        let (pose, fitness, rmse_m, iterations, registration) = match self.target.is_some() {
+            false => (Isometry3::identity(), 1.0, 0.0, 0, None),
+            true => {
                 let settings = self.registration_settings(voxel_m);
                 // A robust kernel narrows the basin of convergence (large residuals stop
                 // pulling): while the velocity is not measured yet (start, after a failure) the
                 // prediction may be far off, so converge without it first, then refine with it.
-                let start = if matches!(settings.kernel, RobustKernel::None) || self.tracked_frames >= 2 {
+                let start = if self.tracked_frames >= 2 {
                     prediction
                 } else {
-                    let plain = RegistrationSettings { kernel: RobustKernel::None, ..settings.clone() };
-                    slam_icp::register_with_workspace(&source, target, &prediction, &plain, &mut self.workspace)?
-                        .T_target_source
+                    // No measured velocity (the start, after a failure): the prediction may be
+                    // several voxels off, so converge coarse to fine (4, 2, 1 voxels) without
+                    // the kernel first, then refine.
+                    let plain =
+                        RegistrationSettings { kernel: RobustKernel::None, use_pyramid: true, ..settings.clone() };
+                    let coarse_source = PreparedCloud::new(&down, &self.pyramid_settings(voxel_m))?;
+                    self.ensure_coarse_target(voxel_m)?;
+                    match self.coarse_target.as_ref() {
+                        Some(coarse_target) => {
+                            slam_icp::register_with_workspace(
+                                &coarse_source,
+                                coarse_target,
+                                &prediction,
+                                &plain,
+                                &mut self.workspace,
+                            )?
+                            .T_target_source
+                        }
+                        None => prediction,
+                    }
+                };
+                let Some(target) = self.target.as_ref() else {
+                    return Err(Error::InvalidSetting { name: "local map", message: "missing".into() });
                 };
                 let reg = slam_icp::register_with_workspace(&source, target, &start, &settings, &mut self.workspace)?;
                 flags.degenerate = reg.degenerate;
@@ -629,6 +674,8 @@ impl StereoOdometry {
             }
         }
         self.target = Some(PreparedCloud::named(&merged, &settings, "local map")?);
+        self.target_cloud = merged;
+        self.coarse_target = None;
         Ok(())
     }
 
@@ -852,6 +899,30 @@ mod tests {
                 StereoOdometry::new(rig, settings),
                 Err(Error::InvalidSetting { name: "depth_taper", .. })
             ));
+        }
+    }
+
+    #[test]
+    fn the_circle_starts_from_rest_without_losing_track() {
+        // The circle turns 4 deg and moves 10.5 cm (2 voxels) per frame while the first frames
+        // still lack a measured velocity; the coarse-to-fine start must keep every step within
+        // 4 cm (measured: 6-29 mm; from a single-level start steps 2 and 3 were 46 mm and 0.5 m off).
+        let frames = 8;
+        let config = SimConfig { width: 320, height: 240, ..SimConfig::default() };
+        let seq = Preset::Circle.sequence(&config).unwrap();
+        let settings = OdometrySettings { loop_closure: false, ..OdometrySettings::default() };
+        let mut odo = StereoOdometry::new(*seq.rig(), settings).unwrap();
+        for i in 0..frames {
+            odo.process(&seq.frame(i).unwrap().into_stereo_frame().unwrap()).unwrap();
+        }
+        let est = odo.trajectory();
+        let gt = seq.poses();
+        for i in 1..frames {
+            let step_gt = gt[i - 1].inverse() * gt[i];
+            let step_est = est[i - 1].inverse() * est[i];
+            let error = (step_gt.inverse() * step_est).translation.vector.norm();
+            eprintln!("circle step {i}: {:.1} mm off", error * 1e3);
+            assert!(error < 0.04, "step {i} is {:.1} mm off", error * 1e3);
         }
     }
 }
