@@ -5,13 +5,13 @@
 //! disparity_bench --left L.png --right R.png [--gt GT.png --gt-scale 4] [--threads 1] [--iters 20]
 //!   [--num-disparities 64] [--min-disparity 0] [--window 9] [--raw] [--prefilter-cap 31]
 //!   [--texture 10] [--uniqueness 15] [--lr 1.0|off] [--speckle-size 100] [--speckle-diff 2.0]
-//!   [--subpixel none|parabola|equiangular] [--step 1] [--pfm out.pfm] [--png out.png]
+//!   [--subpixel none|parabola|equiangular] [--step 1] [--path scalar|sse2|avx2|neon] [--pfm out.pfm] [--png out.png]
 //! ```
 
 use std::path::PathBuf;
 use std::time::Instant;
 
-use slam_disparity::{Matcher, MatcherParams, Prefilter, SpeckleFilter, Subpixel};
+use slam_disparity::{Matcher, MatcherParams, Prefilter, SimdPath, SpeckleFilter, Subpixel};
 
 fn peak_rss_kib() -> u64 {
     std::fs::read_to_string("/proc/self/status")
@@ -71,6 +71,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let right = slam_camera::image_io::load_frame_image(&right_path)?;
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
     let mut matcher = Matcher::new(params)?;
+    if let Some(name) = get("--path") {
+        let path = match name.as_str() {
+            "scalar" => SimdPath::Scalar,
+            "sse2" => SimdPath::Sse2,
+            "avx2" => SimdPath::Avx2,
+            "neon" => SimdPath::Neon,
+            other => return Err(format!("--path {other}: expected scalar, sse2, avx2 or neon").into()),
+        };
+        if !path.is_available() {
+            return Err(format!("--path {name} is not available on this CPU").into());
+        }
+        matcher = matcher.with_path(path);
+    }
     let mut disp = slam_disparity::DisparityImage::new_invalid(0, 0);
     let mut times_ms = Vec::with_capacity(iters);
     pool.install(|| -> Result<(), slam_disparity::Error> {

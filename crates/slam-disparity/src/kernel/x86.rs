@@ -331,6 +331,116 @@ fn min_epu16_sse2(a: __m128i, b: __m128i) -> __m128i {
 /// SSE2 must be available; same contract as [`row_wta_avx2`].
 #[target_feature(enable = "sse2")]
 pub unsafe fn row_wta_sse2(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut [WtaResult], eval: &[bool]) {
+    // Up to 64 disparities (8 vectors of 8 lanes) the window sums stay in registers.
+    // SAFETY: the caller's contract is passed on unchanged.
+    unsafe {
+        match shape.dp / 8 {
+            2 => row_wta_sse2_in_registers::<2>(shape, colsum, out, eval),
+            4 => row_wta_sse2_in_registers::<4>(shape, colsum, out, eval),
+            6 => row_wta_sse2_in_registers::<6>(shape, colsum, out, eval),
+            8 => row_wta_sse2_in_registers::<8>(shape, colsum, out, eval),
+            _ => row_wta_sse2_in_memory(shape, colsum, sums, out, eval),
+        }
+    }
+}
+
+/// [`row_wta_sse2`] for exactly `V` vectors of 8 lanes (`shape.dp == 8 V`, V even), the window
+/// sums held in registers.
+///
+/// # Safety
+/// As [`row_wta_sse2`], with `shape.dp == 8 V`.
+#[target_feature(enable = "sse2")]
+unsafe fn row_wta_sse2_in_registers<const V: usize>(
+    shape: RowShape,
+    colsum: &[u16],
+    out: &mut [WtaResult],
+    eval: &[bool],
+) {
+    let (dp, w) = (shape.dp, 2 * shape.radius + 1);
+    let cs = colsum.as_ptr();
+    let maskarr = pad_mask(shape);
+    // SAFETY: every pointer below stays inside colsum (columns < out.len() + 2 radius, dp = 8 V lanes each).
+    unsafe {
+        let mask_lo = _mm_loadu_si128(maskarr.as_ptr() as *const __m128i);
+        let mask_hi = _mm_loadu_si128(maskarr.as_ptr().add(8) as *const __m128i);
+        // The padding lanes live in the last group of 16 (vectors V - 2 and V - 1).
+        let masked = |v: usize, x: __m128i| {
+            if v == V - 2 {
+                _mm_or_si128(x, mask_lo)
+            } else if v == V - 1 {
+                _mm_or_si128(x, mask_hi)
+            } else {
+                x
+            }
+        };
+        let mut acc = [_mm_setzero_si128(); V];
+        for c in 0..w {
+            for (v, a) in acc.iter_mut().enumerate() {
+                *a = _mm_add_epi16(*a, _mm_loadu_si128(cs.add(c * dp + v * 8) as *const __m128i));
+            }
+        }
+        for (i, o) in out.iter_mut().enumerate() {
+            if i > 0 {
+                let enter = cs.add((i + w - 1) * dp);
+                let leave = cs.add((i - 1) * dp);
+                for (v, a) in acc.iter_mut().enumerate() {
+                    let e = _mm_loadu_si128(enter.add(v * 8) as *const __m128i);
+                    let l = _mm_loadu_si128(leave.add(v * 8) as *const __m128i);
+                    *a = _mm_sub_epi16(_mm_add_epi16(*a, e), l);
+                }
+            }
+            if !super::evaluates(eval, i) {
+                *o = WtaResult::SKIPPED;
+                continue;
+            }
+            let mut minv = _mm_set1_epi16(-1);
+            for (v, a) in acc.iter().enumerate() {
+                minv = min_epu16_sse2(minv, masked(v, *a));
+            }
+            let m = min_epu16_sse2(minv, _mm_shuffle_epi32(minv, 0b01_00_11_10));
+            let m = min_epu16_sse2(m, _mm_shuffle_epi32(m, 0b10_11_00_01));
+            let m = min_epu16_sse2(m, _mm_shufflelo_epi16(m, 0b10_11_00_01));
+            let bv = _mm_set1_epi16(_mm_cvtsi128_si32(m) as i16);
+            let mut k = 0usize;
+            for (v, a) in acc.iter().enumerate() {
+                let bits = _mm_movemask_epi8(_mm_cmpeq_epi16(masked(v, *a), bv)) as u32;
+                if bits != 0 {
+                    k = v * 8 + (bits.trailing_zeros() / 2) as usize;
+                    break;
+                }
+            }
+            // The lanes as memory, for the winner's neighbours.
+            let stash = acc;
+            let costs = std::slice::from_raw_parts(stash.as_ptr() as *const u16, dp);
+            let mut r = finish_u16(shape, costs, k);
+            if let Some(t) = shape.uniqueness_threshold(r.cost) {
+                let tv = _mm_set1_epi16(t.min(0xFFFE) as u16 as i16);
+                let zero = _mm_setzero_si128();
+                for (v, a) in acc.iter().enumerate() {
+                    let le = _mm_movemask_epi8(_mm_cmpeq_epi16(_mm_subs_epu16(masked(v, *a), tv), zero)) as u32;
+                    if clear_near_lanes(le, v * 8, 8, k) != 0 {
+                        r.unique = false;
+                        break;
+                    }
+                }
+            }
+            *o = r;
+        }
+    }
+}
+
+/// [`row_wta_sse2`] for any multiple of 16 lanes, the window sums in `sums`.
+///
+/// # Safety
+/// As [`row_wta_sse2`].
+#[target_feature(enable = "sse2")]
+unsafe fn row_wta_sse2_in_memory(
+    shape: RowShape,
+    colsum: &[u16],
+    sums: &mut [u16],
+    out: &mut [WtaResult],
+    eval: &[bool],
+) {
     let (dp, w) = (shape.dp, 2 * shape.radius + 1);
     let vecs = dp / 8;
     let cs = colsum.as_ptr();
