@@ -89,12 +89,18 @@ fn strided_output_is_the_full_output_at_the_computed_pixels() {
 
 #[test]
 fn every_disparity_group_count_matches_scalar() {
-    // The AVX2 winner search keeps 1..=8 groups of 16 window sums in registers (one code path per
-    // count) and more in memory: every count, padded or not, must agree with the scalar path.
+    // The AVX2 winner search keeps 1..=16 groups of 16 window sums in a fixed array (one code path
+    // per count) and more in memory: every count, padded or not, must agree with the scalar path.
     let (l, r) = shifted_pair(300, 40, 37, 11);
     for n in [64, 72, 80, 96, 112, 120, 128, 129, 144, 160] {
         let full = MatcherParams { num_disparities: n, window_size: 7, ..MatcherParams::default() };
         check_all_paths(full, &l, &r);
+        check_all_paths(MatcherParams::raw(9, n), &l, &r);
+    }
+    // Beyond 16 groups the sums live in the scratch lanes.
+    let (l, r) = shifted_pair(400, 40, 37, 13);
+    for n in [272, 288] {
+        check_all_paths(MatcherParams { num_disparities: n, window_size: 7, ..MatcherParams::default() }, &l, &r);
         check_all_paths(MatcherParams::raw(9, n), &l, &r);
     }
 }

@@ -127,190 +127,171 @@ fn clear_near_lanes(bits: u32, base: usize, lanes: usize, k: usize) -> u32 {
     out
 }
 
+/// Where a row's window sums live while the window slides: an array of vectors (which the
+/// compiler keeps in registers when the group count is fixed) or the caller's scratch lanes.
+trait WindowSums<V: Copy> {
+    /// Number of vectors.
+    fn count(&self) -> usize;
+    /// Vector `g`.
+    fn get(&self, g: usize) -> V;
+    /// Replaces vector `g`.
+    fn set(&mut self, g: usize, v: V);
+    /// Calls `f` with every lane as `u16` (for the winner's neighbours).
+    fn with_lanes<R>(&self, f: impl FnOnce(&[u16]) -> R) -> R;
+}
+
+impl<V: Copy, const N: usize> WindowSums<V> for [V; N] {
+    #[inline(always)]
+    fn count(&self) -> usize {
+        N
+    }
+    #[inline(always)]
+    fn get(&self, g: usize) -> V {
+        self[g]
+    }
+    #[inline(always)]
+    fn set(&mut self, g: usize, v: V) {
+        self[g] = v;
+    }
+    #[inline(always)]
+    fn with_lanes<R>(&self, f: impl FnOnce(&[u16]) -> R) -> R {
+        // A copy, so that the array itself may stay in registers.
+        let stash = *self;
+        let lanes = N * std::mem::size_of::<V>() / 2;
+        // SAFETY: `stash` is `N` plain SIMD vectors, i.e. `lanes` initialised u16 values.
+        f(unsafe { std::slice::from_raw_parts(stash.as_ptr() as *const u16, lanes) })
+    }
+}
+
+/// Window sums kept in the caller's scratch lanes (any group count).
+struct InMemory<'a>(&'a mut [u16]);
+
+impl<V: Copy> WindowSums<V> for InMemory<'_> {
+    #[inline(always)]
+    fn count(&self) -> usize {
+        self.0.len() * 2 / std::mem::size_of::<V>()
+    }
+    #[inline(always)]
+    fn get(&self, g: usize) -> V {
+        let lanes = std::mem::size_of::<V>() / 2;
+        // SAFETY: callers index g < count(), so the vector lies inside the slice.
+        unsafe { std::ptr::read_unaligned(self.0.as_ptr().add(g * lanes) as *const V) }
+    }
+    #[inline(always)]
+    fn set(&mut self, g: usize, v: V) {
+        let lanes = std::mem::size_of::<V>() / 2;
+        // SAFETY: as in `get`.
+        unsafe { std::ptr::write_unaligned(self.0.as_mut_ptr().add(g * lanes) as *mut V, v) }
+    }
+    #[inline(always)]
+    fn with_lanes<R>(&self, f: impl FnOnce(&[u16]) -> R) -> R {
+        f(self.0)
+    }
+}
+
 /// # Safety
 /// AVX2 must be available; `colsum` holds `(out.len() + 2 radius) * dp` lanes, `sums` holds `dp` lanes,
 /// `dp` is a multiple of 16 and `1 <= d_count <= dp`; every cost fits `u16` below 0xFFFF.
 #[target_feature(enable = "avx2")]
 pub unsafe fn row_wta_avx2(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut [WtaResult], eval: &[bool]) {
-    // Up to 128 disparities the window sums stay in registers; beyond, they live in `sums`.
+    // Up to 256 disparities the window sums are a fixed array the compiler keeps in registers
+    // (spilling some beyond 8 groups, which still beats reloading them all); beyond, `sums`.
+    let zero = _mm256_setzero_si256();
     // SAFETY: the caller's contract is passed on unchanged.
     unsafe {
         match shape.dp / LANES {
-            1 => row_wta_avx2_in_registers::<1>(shape, colsum, out, eval),
-            2 => row_wta_avx2_in_registers::<2>(shape, colsum, out, eval),
-            3 => row_wta_avx2_in_registers::<3>(shape, colsum, out, eval),
-            4 => row_wta_avx2_in_registers::<4>(shape, colsum, out, eval),
-            5 => row_wta_avx2_in_registers::<5>(shape, colsum, out, eval),
-            6 => row_wta_avx2_in_registers::<6>(shape, colsum, out, eval),
-            7 => row_wta_avx2_in_registers::<7>(shape, colsum, out, eval),
-            8 => row_wta_avx2_in_registers::<8>(shape, colsum, out, eval),
-            _ => row_wta_avx2_in_memory(shape, colsum, sums, out, eval),
+            1 => row_wta_avx2_with(shape, colsum, [zero; 1], out, eval),
+            2 => row_wta_avx2_with(shape, colsum, [zero; 2], out, eval),
+            3 => row_wta_avx2_with(shape, colsum, [zero; 3], out, eval),
+            4 => row_wta_avx2_with(shape, colsum, [zero; 4], out, eval),
+            5 => row_wta_avx2_with(shape, colsum, [zero; 5], out, eval),
+            6 => row_wta_avx2_with(shape, colsum, [zero; 6], out, eval),
+            7 => row_wta_avx2_with(shape, colsum, [zero; 7], out, eval),
+            8 => row_wta_avx2_with(shape, colsum, [zero; 8], out, eval),
+            9 => row_wta_avx2_with(shape, colsum, [zero; 9], out, eval),
+            10 => row_wta_avx2_with(shape, colsum, [zero; 10], out, eval),
+            11 => row_wta_avx2_with(shape, colsum, [zero; 11], out, eval),
+            12 => row_wta_avx2_with(shape, colsum, [zero; 12], out, eval),
+            13 => row_wta_avx2_with(shape, colsum, [zero; 13], out, eval),
+            14 => row_wta_avx2_with(shape, colsum, [zero; 14], out, eval),
+            15 => row_wta_avx2_with(shape, colsum, [zero; 15], out, eval),
+            16 => row_wta_avx2_with(shape, colsum, [zero; 16], out, eval),
+            _ => {
+                if let Some(lanes) = sums.get_mut(..shape.dp) {
+                    row_wta_avx2_with(shape, colsum, InMemory(lanes), out, eval)
+                }
+            }
         }
     }
 }
 
-/// [`row_wta_avx2`] for exactly `G` groups of 16 lanes (`shape.dp == 16 G`), the window sums held
-/// in `G` registers instead of being stored and reloaded for every pixel.
+/// [`row_wta_avx2`] with the window sums in `acc` (`shape.dp / 16` vectors).
 ///
 /// # Safety
-/// As [`row_wta_avx2`], with `shape.dp == 16 G`.
+/// As [`row_wta_avx2`], with `acc.count() == shape.dp / 16`.
 #[target_feature(enable = "avx2")]
-unsafe fn row_wta_avx2_in_registers<const G: usize>(
+unsafe fn row_wta_avx2_with(
     shape: RowShape,
     colsum: &[u16],
+    mut acc: impl WindowSums<__m256i>,
     out: &mut [WtaResult],
     eval: &[bool],
 ) {
     let (dp, w) = (shape.dp, 2 * shape.radius + 1);
+    let groups = acc.count();
     let cs = colsum.as_ptr();
     let maskarr = pad_mask(shape);
-    // SAFETY: every pointer below stays inside colsum (columns < out.len() + 2 radius, dp = 16 G lanes each).
+    // SAFETY: every pointer below stays inside colsum (columns < out.len() + 2 radius, dp = 16 groups lanes each).
     unsafe {
         let mask = _mm256_loadu_si256(maskarr.as_ptr() as *const __m256i);
-        let mut acc = [_mm256_setzero_si256(); G];
+        for g in 0..groups {
+            acc.set(g, _mm256_setzero_si256());
+        }
         for c in 0..w {
-            for (g, a) in acc.iter_mut().enumerate() {
-                *a = _mm256_add_epi16(*a, _mm256_loadu_si256(cs.add(c * dp + g * LANES) as *const __m256i));
+            for g in 0..groups {
+                let v = _mm256_loadu_si256(cs.add(c * dp + g * LANES) as *const __m256i);
+                acc.set(g, _mm256_add_epi16(acc.get(g), v));
             }
         }
         for (i, o) in out.iter_mut().enumerate() {
             if i > 0 {
                 let enter = cs.add((i + w - 1) * dp);
                 let leave = cs.add((i - 1) * dp);
-                for (g, a) in acc.iter_mut().enumerate() {
+                for g in 0..groups {
                     let e = _mm256_loadu_si256(enter.add(g * LANES) as *const __m256i);
                     let l = _mm256_loadu_si256(leave.add(g * LANES) as *const __m256i);
-                    *a = _mm256_sub_epi16(_mm256_add_epi16(*a, e), l);
+                    acc.set(g, _mm256_sub_epi16(_mm256_add_epi16(acc.get(g), e), l));
                 }
             }
             if !super::evaluates(eval, i) {
                 *o = WtaResult::SKIPPED;
                 continue;
             }
-            // The minimum over all lanes (the last group's padding never wins), then the first
-            // group holding it and its first lane there: ties go to the lowest lane index.
-            let last = _mm256_or_si256(acc[G - 1], mask);
-            let mut minv = last;
-            for a in &acc[..G - 1] {
-                minv = _mm256_min_epu16(minv, *a);
+            // The last group's padding lanes never win.
+            let masked = |g: usize| if g == groups - 1 { _mm256_or_si256(acc.get(g), mask) } else { acc.get(g) };
+            // The minimum over all lanes, then the first group holding it and its first lane
+            // there: ties go to the lowest lane index.
+            let mut minv = masked(groups - 1);
+            for g in 0..groups - 1 {
+                minv = _mm256_min_epu16(minv, acc.get(g));
             }
             let m128 = _mm_min_epu16(_mm256_castsi256_si128(minv), _mm256_extracti128_si256(minv, 1));
             let best = _mm256_set1_epi16(_mm_cvtsi128_si32(_mm_minpos_epu16(m128)) as i16);
             let mut k = 0;
-            for (g, a) in acc.iter().enumerate() {
-                let v = if g == G - 1 { last } else { *a };
-                let hits = _mm256_movemask_epi8(_mm256_cmpeq_epi16(v, best)) as u32;
+            for g in 0..groups {
+                let hits = _mm256_movemask_epi8(_mm256_cmpeq_epi16(masked(g), best)) as u32;
                 if hits != 0 {
                     k = g * LANES + (hits.trailing_zeros() / 2) as usize;
                     break;
                 }
             }
-            // The lanes as memory, for the winner's neighbours.
-            let stash = acc;
-            let costs = std::slice::from_raw_parts(stash.as_ptr() as *const u16, dp);
-            let mut r = finish_u16(shape, costs, k);
-            if let Some(t) = shape.uniqueness_threshold(r.cost) {
-                let tv = _mm256_set1_epi16(t.min(0xFFFE) as u16 as i16);
-                let zero = _mm256_setzero_si256();
-                let mut far = 0u32;
-                for (g, a) in acc.iter().enumerate() {
-                    let v = if g == G - 1 { _mm256_or_si256(*a, mask) } else { *a };
-                    let le = _mm256_movemask_epi8(_mm256_cmpeq_epi16(_mm256_subs_epu16(v, tv), zero)) as u32;
-                    far |= le & !near_bits(g * LANES, k);
-                }
-                r.unique = far == 0;
-            }
-            *o = r;
-        }
-    }
-}
-
-/// [`row_wta_avx2`] for any multiple of 16 lanes, the window sums in `sums`.
-///
-/// # Safety
-/// As [`row_wta_avx2`].
-#[target_feature(enable = "avx2")]
-unsafe fn row_wta_avx2_in_memory(
-    shape: RowShape,
-    colsum: &[u16],
-    sums: &mut [u16],
-    out: &mut [WtaResult],
-    eval: &[bool],
-) {
-    let (dp, w) = (shape.dp, 2 * shape.radius + 1);
-    let groups = dp / LANES;
-    let cs = colsum.as_ptr();
-    let sp = sums.as_mut_ptr();
-    let maskarr = pad_mask(shape);
-    // SAFETY: every pointer below stays inside colsum (columns < out.len() + 2 radius) or sums (dp lanes).
-    unsafe {
-        let mask = _mm256_loadu_si256(maskarr.as_ptr() as *const __m256i);
-        let lane_iota = _mm256_setr_epi16(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-        for c in 0..w {
-            for g in 0..groups {
-                let p = sp.add(g * LANES) as *mut __m256i;
-                let v = _mm256_loadu_si256(cs.add(c * dp + g * LANES) as *const __m256i);
-                _mm256_storeu_si256(p, _mm256_add_epi16(_mm256_loadu_si256(p), v));
-            }
-        }
-        for (i, o) in out.iter_mut().enumerate() {
-            let enter = cs.add((i + w - 1) * dp);
-            let leave = cs.add(i.saturating_sub(1) * dp);
-            if !super::evaluates(eval, i) {
-                // Slide the window only.
-                if i > 0 {
-                    for g in 0..groups {
-                        let p = sp.add(g * LANES) as *mut __m256i;
-                        let a = _mm256_loadu_si256(enter.add(g * LANES) as *const __m256i);
-                        let b = _mm256_loadu_si256(leave.add(g * LANES) as *const __m256i);
-                        _mm256_storeu_si256(p, _mm256_sub_epi16(_mm256_add_epi16(_mm256_loadu_si256(p), a), b));
-                    }
-                }
-                *o = WtaResult::SKIPPED;
-                continue;
-            }
-            // One pass: slide the window, keep each lane position's minimum and the first group
-            // that reached it (a strictly lower cost moves it; ties keep the earlier group).
-            let mut minv = _mm256_set1_epi16(-1);
-            let mut first_group = _mm256_setzero_si256();
-            for g in 0..groups {
-                let p = sp.add(g * LANES) as *mut __m256i;
-                let mut s = _mm256_loadu_si256(p);
-                if i > 0 {
-                    let a = _mm256_loadu_si256(enter.add(g * LANES) as *const __m256i);
-                    let b = _mm256_loadu_si256(leave.add(g * LANES) as *const __m256i);
-                    s = _mm256_sub_epi16(_mm256_add_epi16(s, a), b);
-                    _mm256_storeu_si256(p, s);
-                }
-                // The last group may hold padding lanes: the mask keeps them from winning.
-                if g == groups - 1 {
-                    s = _mm256_or_si256(s, mask);
-                }
-                let m = _mm256_min_epu16(minv, s);
-                let unchanged = _mm256_cmpeq_epi16(m, minv);
-                first_group = _mm256_blendv_epi8(_mm256_set1_epi16(g as i16), first_group, unchanged);
-                minv = m;
-            }
-            let m128 = _mm_min_epu16(_mm256_castsi256_si128(minv), _mm256_extracti128_si256(minv, 1));
-            let best = (_mm_cvtsi128_si32(_mm_minpos_epu16(m128)) & 0xFFFF) as u16;
-            // The winner: the lowest lane index (group * 16 + position) among minimal lanes.
-            let at_best = _mm256_cmpeq_epi16(minv, _mm256_set1_epi16(best as i16));
-            let index = _mm256_add_epi16(_mm256_slli_epi16(first_group, 4), lane_iota);
-            let cand = _mm256_or_si256(index, _mm256_xor_si256(at_best, _mm256_set1_epi16(-1)));
-            let c128 = _mm_min_epu16(_mm256_castsi256_si128(cand), _mm256_extracti128_si256(cand, 1));
-            let k = (_mm_cvtsi128_si32(_mm_minpos_epu16(c128)) & 0xFFFF) as usize;
-            let costs = std::slice::from_raw_parts(sp as *const u16, dp);
-            let mut r = finish_u16(shape, costs, k);
+            let mut r = acc.with_lanes(|costs| finish_u16(shape, costs, k));
             if let Some(t) = shape.uniqueness_threshold(r.cost) {
                 let tv = _mm256_set1_epi16(t.min(0xFFFE) as u16 as i16);
                 let zero = _mm256_setzero_si256();
                 let mut far = 0u32;
                 for g in 0..groups {
-                    let mut v = _mm256_loadu_si256(sp.add(g * LANES) as *const __m256i);
-                    if g == groups - 1 {
-                        v = _mm256_or_si256(v, mask);
-                    }
-                    let le = _mm256_movemask_epi8(_mm256_cmpeq_epi16(_mm256_subs_epu16(v, tv), zero)) as u32;
+                    let le = _mm256_movemask_epi8(_mm256_cmpeq_epi16(_mm256_subs_epu16(masked(g), tv), zero)) as u32;
                     far |= le & !near_bits(g * LANES, k);
                 }
                 r.unique = far == 0;
@@ -332,182 +313,99 @@ fn min_epu16_sse2(a: __m128i, b: __m128i) -> __m128i {
 #[target_feature(enable = "sse2")]
 pub unsafe fn row_wta_sse2(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut [WtaResult], eval: &[bool]) {
     // Up to 64 disparities (8 vectors of 8 lanes) the window sums stay in registers.
+    let zero = _mm_setzero_si128();
     // SAFETY: the caller's contract is passed on unchanged.
     unsafe {
         match shape.dp / 8 {
-            2 => row_wta_sse2_in_registers::<2>(shape, colsum, out, eval),
-            4 => row_wta_sse2_in_registers::<4>(shape, colsum, out, eval),
-            6 => row_wta_sse2_in_registers::<6>(shape, colsum, out, eval),
-            8 => row_wta_sse2_in_registers::<8>(shape, colsum, out, eval),
-            _ => row_wta_sse2_in_memory(shape, colsum, sums, out, eval),
+            2 => row_wta_sse2_with(shape, colsum, [zero; 2], out, eval),
+            4 => row_wta_sse2_with(shape, colsum, [zero; 4], out, eval),
+            6 => row_wta_sse2_with(shape, colsum, [zero; 6], out, eval),
+            8 => row_wta_sse2_with(shape, colsum, [zero; 8], out, eval),
+            _ => {
+                if let Some(lanes) = sums.get_mut(..shape.dp) {
+                    row_wta_sse2_with(shape, colsum, InMemory(lanes), out, eval)
+                }
+            }
         }
     }
 }
 
-/// [`row_wta_sse2`] for exactly `V` vectors of 8 lanes (`shape.dp == 8 V`, V even), the window
-/// sums held in registers.
+/// [`row_wta_sse2`] with the window sums in `acc` (`shape.dp / 8` vectors).
 ///
 /// # Safety
-/// As [`row_wta_sse2`], with `shape.dp == 8 V`.
+/// As [`row_wta_sse2`], with `acc.count() == shape.dp / 8`.
 #[target_feature(enable = "sse2")]
-unsafe fn row_wta_sse2_in_registers<const V: usize>(
+unsafe fn row_wta_sse2_with(
     shape: RowShape,
     colsum: &[u16],
+    mut acc: impl WindowSums<__m128i>,
     out: &mut [WtaResult],
     eval: &[bool],
 ) {
     let (dp, w) = (shape.dp, 2 * shape.radius + 1);
+    let vecs = acc.count();
     let cs = colsum.as_ptr();
     let maskarr = pad_mask(shape);
-    // SAFETY: every pointer below stays inside colsum (columns < out.len() + 2 radius, dp = 8 V lanes each).
+    // SAFETY: every pointer below stays inside colsum (columns < out.len() + 2 radius, dp = 8 vecs lanes each).
     unsafe {
         let mask_lo = _mm_loadu_si128(maskarr.as_ptr() as *const __m128i);
         let mask_hi = _mm_loadu_si128(maskarr.as_ptr().add(8) as *const __m128i);
-        // The padding lanes live in the last group of 16 (vectors V - 2 and V - 1).
-        let masked = |v: usize, x: __m128i| {
-            if v == V - 2 {
-                _mm_or_si128(x, mask_lo)
-            } else if v == V - 1 {
-                _mm_or_si128(x, mask_hi)
-            } else {
-                x
-            }
-        };
-        let mut acc = [_mm_setzero_si128(); V];
+        for v in 0..vecs {
+            acc.set(v, _mm_setzero_si128());
+        }
         for c in 0..w {
-            for (v, a) in acc.iter_mut().enumerate() {
-                *a = _mm_add_epi16(*a, _mm_loadu_si128(cs.add(c * dp + v * 8) as *const __m128i));
+            for v in 0..vecs {
+                let x = _mm_loadu_si128(cs.add(c * dp + v * 8) as *const __m128i);
+                acc.set(v, _mm_add_epi16(acc.get(v), x));
             }
         }
         for (i, o) in out.iter_mut().enumerate() {
             if i > 0 {
                 let enter = cs.add((i + w - 1) * dp);
                 let leave = cs.add((i - 1) * dp);
-                for (v, a) in acc.iter_mut().enumerate() {
+                for v in 0..vecs {
                     let e = _mm_loadu_si128(enter.add(v * 8) as *const __m128i);
                     let l = _mm_loadu_si128(leave.add(v * 8) as *const __m128i);
-                    *a = _mm_sub_epi16(_mm_add_epi16(*a, e), l);
+                    acc.set(v, _mm_sub_epi16(_mm_add_epi16(acc.get(v), e), l));
                 }
             }
             if !super::evaluates(eval, i) {
                 *o = WtaResult::SKIPPED;
                 continue;
             }
+            // The padding lanes live in the last group of 16 (vectors vecs - 2 and vecs - 1).
+            let masked = |v: usize| {
+                let x = acc.get(v);
+                if v == vecs - 2 {
+                    _mm_or_si128(x, mask_lo)
+                } else if v == vecs - 1 {
+                    _mm_or_si128(x, mask_hi)
+                } else {
+                    x
+                }
+            };
             let mut minv = _mm_set1_epi16(-1);
-            for (v, a) in acc.iter().enumerate() {
-                minv = min_epu16_sse2(minv, masked(v, *a));
+            for v in 0..vecs {
+                minv = min_epu16_sse2(minv, masked(v));
             }
             let m = min_epu16_sse2(minv, _mm_shuffle_epi32(minv, 0b01_00_11_10));
             let m = min_epu16_sse2(m, _mm_shuffle_epi32(m, 0b10_11_00_01));
             let m = min_epu16_sse2(m, _mm_shufflelo_epi16(m, 0b10_11_00_01));
             let bv = _mm_set1_epi16(_mm_cvtsi128_si32(m) as i16);
             let mut k = 0usize;
-            for (v, a) in acc.iter().enumerate() {
-                let bits = _mm_movemask_epi8(_mm_cmpeq_epi16(masked(v, *a), bv)) as u32;
+            for v in 0..vecs {
+                let bits = _mm_movemask_epi8(_mm_cmpeq_epi16(masked(v), bv)) as u32;
                 if bits != 0 {
                     k = v * 8 + (bits.trailing_zeros() / 2) as usize;
                     break;
                 }
             }
-            // The lanes as memory, for the winner's neighbours.
-            let stash = acc;
-            let costs = std::slice::from_raw_parts(stash.as_ptr() as *const u16, dp);
-            let mut r = finish_u16(shape, costs, k);
-            if let Some(t) = shape.uniqueness_threshold(r.cost) {
-                let tv = _mm_set1_epi16(t.min(0xFFFE) as u16 as i16);
-                let zero = _mm_setzero_si128();
-                for (v, a) in acc.iter().enumerate() {
-                    let le = _mm_movemask_epi8(_mm_cmpeq_epi16(_mm_subs_epu16(masked(v, *a), tv), zero)) as u32;
-                    if clear_near_lanes(le, v * 8, 8, k) != 0 {
-                        r.unique = false;
-                        break;
-                    }
-                }
-            }
-            *o = r;
-        }
-    }
-}
-
-/// [`row_wta_sse2`] for any multiple of 16 lanes, the window sums in `sums`.
-///
-/// # Safety
-/// As [`row_wta_sse2`].
-#[target_feature(enable = "sse2")]
-unsafe fn row_wta_sse2_in_memory(
-    shape: RowShape,
-    colsum: &[u16],
-    sums: &mut [u16],
-    out: &mut [WtaResult],
-    eval: &[bool],
-) {
-    let (dp, w) = (shape.dp, 2 * shape.radius + 1);
-    let vecs = dp / 8;
-    let cs = colsum.as_ptr();
-    let sp = sums.as_mut_ptr();
-    let maskarr = pad_mask(shape);
-    // SAFETY: every pointer below stays inside colsum (columns < out.len() + 2 radius) or sums (dp lanes).
-    unsafe {
-        let mask_lo = _mm_loadu_si128(maskarr.as_ptr() as *const __m128i);
-        let mask_hi = _mm_loadu_si128(maskarr.as_ptr().add(8) as *const __m128i);
-        let masked = |v: usize, x: __m128i| {
-            if v == vecs - 2 {
-                _mm_or_si128(x, mask_lo)
-            } else if v == vecs - 1 {
-                _mm_or_si128(x, mask_hi)
-            } else {
-                x
-            }
-        };
-        for c in 0..w {
-            for v in 0..vecs {
-                let p = sp.add(v * 8) as *mut __m128i;
-                let a = _mm_loadu_si128(cs.add(c * dp + v * 8) as *const __m128i);
-                _mm_storeu_si128(p, _mm_add_epi16(_mm_loadu_si128(p), a));
-            }
-        }
-        for (i, o) in out.iter_mut().enumerate() {
-            // Slide the window (the SSE2 fallback keeps sliding and the minimum in two loops).
-            if i > 0 {
-                let enter = cs.add((i + w - 1) * dp);
-                let leave = cs.add((i - 1) * dp);
-                for v in 0..vecs {
-                    let p = sp.add(v * 8) as *mut __m128i;
-                    let a = _mm_loadu_si128(enter.add(v * 8) as *const __m128i);
-                    let b = _mm_loadu_si128(leave.add(v * 8) as *const __m128i);
-                    _mm_storeu_si128(p, _mm_sub_epi16(_mm_add_epi16(_mm_loadu_si128(p), a), b));
-                }
-            }
-            if !super::evaluates(eval, i) {
-                *o = WtaResult::SKIPPED;
-                continue;
-            }
-            let mut minv = _mm_set1_epi16(-1);
-            for v in 0..vecs {
-                minv = min_epu16_sse2(minv, masked(v, _mm_loadu_si128(sp.add(v * 8) as *const __m128i)));
-            }
-            let m = min_epu16_sse2(minv, _mm_shuffle_epi32(minv, 0b01_00_11_10));
-            let m = min_epu16_sse2(m, _mm_shuffle_epi32(m, 0b10_11_00_01));
-            let m = min_epu16_sse2(m, _mm_shufflelo_epi16(m, 0b10_11_00_01));
-            let best = (_mm_cvtsi128_si32(m) & 0xFFFF) as u16;
-            let bv = _mm_set1_epi16(best as i16);
-            let mut k = 0usize;
-            for v in 0..vecs {
-                let x = masked(v, _mm_loadu_si128(sp.add(v * 8) as *const __m128i));
-                let bits = _mm_movemask_epi8(_mm_cmpeq_epi16(x, bv)) as u32;
-                if bits != 0 {
-                    k = v * 8 + (bits.trailing_zeros() / 2) as usize;
-                    break;
-                }
-            }
-            let costs = std::slice::from_raw_parts(sp as *const u16, dp);
-            let mut r = finish_u16(shape, costs, k);
+            let mut r = acc.with_lanes(|costs| finish_u16(shape, costs, k));
             if let Some(t) = shape.uniqueness_threshold(r.cost) {
                 let tv = _mm_set1_epi16(t.min(0xFFFE) as u16 as i16);
                 let zero = _mm_setzero_si128();
                 for v in 0..vecs {
-                    let x = masked(v, _mm_loadu_si128(sp.add(v * 8) as *const __m128i));
-                    let le = _mm_movemask_epi8(_mm_cmpeq_epi16(_mm_subs_epu16(x, tv), zero)) as u32;
+                    let le = _mm_movemask_epi8(_mm_cmpeq_epi16(_mm_subs_epu16(masked(v), tv), zero)) as u32;
                     if clear_near_lanes(le, v * 8, 8, k) != 0 {
                         r.unique = false;
                         break;
