@@ -377,8 +377,9 @@ impl StereoOdometry {
 
     /// Prepares a downsampled frame cloud for registration; with the stereo noise model the
     /// cloud gets its normals and covariances (kept for the local map).
-    fn prepare_frame(&self, mut down: PointCloud, voxel_m: f32) -> Result<(PointCloud, PreparedCloud)> {
-        let mut settings = self.prepare_settings(voxel_m);
+    /// `coarse` adds the pyramid levels of a coarse-to-fine start.
+    fn prepare_frame(&self, mut down: PointCloud, voxel_m: f32, coarse: bool) -> Result<(PointCloud, PreparedCloud)> {
+        let mut settings = if coarse { self.pyramid_settings(voxel_m) } else { self.prepare_settings(voxel_m) };
         if let Some(noise) = self.stereo_noise(voxel_m) {
             noise.annotate(&mut down, settings.neighbours_k)?;
             settings.covariances = false;
@@ -485,41 +486,33 @@ impl StereoOdometry {
                 (t_disparity, t_cloud, t_cloud),
             ));
         }
-        let (down, source) = self.prepare_frame(down, voxel_m)?;
+        // No measured velocity (the start, after a failure): the prediction may be several voxels
+        // off, and a robust kernel narrows the basin (large residuals stop pulling), so the frame
+        // first converges coarse to fine (4, 2, 1 voxels) without the kernel, then refines.
+        let coarse_start = self.tracked_frames < 2;
+        if coarse_start && self.target.is_some() {
+            self.ensure_coarse_target(voxel_m)?;
+        }
+        let (down, source) = self.prepare_frame(down, voxel_m, coarse_start)?;
         let mut condition_ratio = 0.0;
-        let (pose, fitness, rmse_m, iterations, registration) = match self.target.is_some() {
-            false => (Isometry3::identity(), 1.0, 0.0, 0, None),
-            true => {
+        let (pose, fitness, rmse_m, iterations, registration) = match &self.target {
+            None => (Isometry3::identity(), 1.0, 0.0, 0, None),
+            Some(target) => {
                 let settings = self.registration_settings(voxel_m);
-                // A robust kernel narrows the basin of convergence (large residuals stop
-                // pulling): while the velocity is not measured yet (start, after a failure) the
-                // prediction may be far off, so converge without it first, then refine with it.
-                let start = if self.tracked_frames >= 2 {
-                    prediction
-                } else {
-                    // No measured velocity (the start, after a failure): the prediction may be
-                    // several voxels off, so converge coarse to fine (4, 2, 1 voxels) without
-                    // the kernel first, then refine.
-                    let plain =
-                        RegistrationSettings { kernel: RobustKernel::None, use_pyramid: true, ..settings.clone() };
-                    let coarse_source = PreparedCloud::new(&down, &self.pyramid_settings(voxel_m))?;
-                    self.ensure_coarse_target(voxel_m)?;
-                    match self.coarse_target.as_ref() {
-                        Some(coarse_target) => {
-                            slam_icp::register_with_workspace(
-                                &coarse_source,
-                                coarse_target,
-                                &prediction,
-                                &plain,
-                                &mut self.workspace,
-                            )?
-                            .T_target_source
-                        }
-                        None => prediction,
+                let start = match (coarse_start, &self.coarse_target) {
+                    (true, Some(coarse_target)) => {
+                        let plain =
+                            RegistrationSettings { kernel: RobustKernel::None, use_pyramid: true, ..settings.clone() };
+                        slam_icp::register_with_workspace(
+                            &source,
+                            coarse_target,
+                            &prediction,
+                            &plain,
+                            &mut self.workspace,
+                        )?
+                        .T_target_source
                     }
-                };
-                let Some(target) = self.target.as_ref() else {
-                    return Err(Error::InvalidSetting { name: "local map", message: "missing".into() });
+                    _ => prediction,
                 };
                 let reg = slam_icp::register_with_workspace(&source, target, &start, &settings, &mut self.workspace)?;
                 flags.degenerate = reg.degenerate;
