@@ -480,10 +480,7 @@ impl Band<'_> {
                     continue;
                 }
             }
-            *d_px = match p.subpixel {
-                Subpixel::None => d as f32,
-                mode => d as f32 + subpixel_offset(mode, res),
-            };
+            *d_px = d as f32 + subpixel_offset(p.subpixel, res);
         }
     }
 }
