@@ -144,6 +144,16 @@ fn unit_hash(frame_index: usize, i: usize) -> f32 {
     (z >> 40) as f32 / (1u64 << 24) as f32
 }
 
+/// `settings` for preparing `cloud`: a cloud that carries its own normals and covariances (the
+/// stereo noise model's) keeps them instead of estimating plane covariances.
+fn keeping_geometry(cloud: &PointCloud, mut settings: PrepareSettings) -> PrepareSettings {
+    if cloud.covariances.is_some() && cloud.normals.is_some() {
+        settings.covariances = false;
+        settings.normals = true;
+    }
+    settings
+}
+
 /// A robust kernel whose scale is given in voxels, with the scale in metres.
 fn kernel_in_metres(kernel: RobustKernel, voxel_m: f64) -> RobustKernel {
     match kernel {
@@ -379,13 +389,11 @@ impl StereoOdometry {
     /// cloud gets its normals and covariances (kept for the local map).
     /// `coarse` adds the pyramid levels of a coarse-to-fine start.
     fn prepare_frame(&self, mut down: PointCloud, voxel_m: f32, coarse: bool) -> Result<(PointCloud, PreparedCloud)> {
-        let mut settings = if coarse { self.pyramid_settings(voxel_m) } else { self.prepare_settings(voxel_m) };
+        let settings = if coarse { self.pyramid_settings(voxel_m) } else { self.prepare_settings(voxel_m) };
         if let Some(noise) = self.stereo_noise(voxel_m) {
             noise.annotate(&mut down, settings.neighbours_k)?;
-            settings.covariances = false;
-            settings.normals = true;
         }
-        let prepared = PreparedCloud::new(&down, &settings)?;
+        let prepared = PreparedCloud::new(&down, &keeping_geometry(&down, settings))?;
         Ok((down, prepared))
     }
 
@@ -397,11 +405,7 @@ impl StereoOdometry {
     /// Builds the local map with its coarse levels, on first use after each local-map change.
     fn ensure_coarse_target(&mut self, voxel_m: f32) -> Result<()> {
         if self.coarse_target.is_none() {
-            let mut settings = self.pyramid_settings(voxel_m);
-            if self.target_cloud.covariances.is_some() && self.target_cloud.normals.is_some() {
-                settings.covariances = false;
-                settings.normals = true;
-            }
+            let settings = keeping_geometry(&self.target_cloud, self.pyramid_settings(voxel_m));
             self.coarse_target = Some(PreparedCloud::named(&self.target_cloud, &settings, "local map")?);
         }
         Ok(())
@@ -644,14 +648,11 @@ impl StereoOdometry {
         let total: usize = local.iter().map(|kf| kf.cloud.len()).sum();
         let mut merged = PointCloud::default();
         merged.positions.reserve(total);
-        let mut settings = self.prepare_settings(voxel_m);
         // Keyframe covariances (stereo noise along each keyframe's rays) move with the points.
         let with_geometry = local.iter().all(|kf| kf.cloud.covariances.is_some() && kf.cloud.normals.is_some());
         if with_geometry {
             merged.normals = Some(Vec::with_capacity(total));
             merged.covariances = Some(Vec::with_capacity(total));
-            settings.covariances = false;
-            settings.normals = true;
         }
         for kf in local {
             // Positions (and geometry) only: the registration target needs no colours, and
@@ -666,6 +667,7 @@ impl StereoOdometry {
                 dst_c.extend(src_c.iter().map(|c| r * c * r.transpose()));
             }
         }
+        let settings = keeping_geometry(&merged, self.prepare_settings(voxel_m));
         self.target = Some(PreparedCloud::named(&merged, &settings, "local map")?);
         self.target_cloud = merged;
         self.coarse_target = None;
