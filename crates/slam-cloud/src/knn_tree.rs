@@ -26,6 +26,16 @@ const PARALLEL_BUILD_MIN: usize = 16_384;
 /// Whole-cloud queries give each rayon task at least this many points.
 const QUERY_CHUNK: usize = 512;
 
+/// Most points in one group of whole-cloud queries sharing one candidate gathering.
+pub const GROUP_POINTS: usize = 24;
+
+/// A query shares its group's candidates only within this many k-th neighbour distances of
+/// the group's centre (beyond, it searches the tree itself).
+const SHARE_REACH: f32 = 2.0;
+
+/// A query's admitted candidates are cut back to the k nearest when they reach `CROWD * k`.
+const CROWD: usize = 4;
+
 /// One node: a split (`axis` < 3, children `left`/`right`) or a leaf (`axis == LEAF`,
 /// points `left..right` of the leaf-ordered arrays).
 #[derive(Debug, Clone, Copy)]
@@ -50,6 +60,9 @@ pub struct KnnTree {
     original: Vec<u32>,
     /// Nodes; the root is node 0.
     nodes: Vec<Node>,
+    /// Bounding box (min x, y, z, max x, y, z) of each leaf's points, by node index (split
+    /// nodes hold an empty box).
+    boxes: Vec<[f32; 6]>,
     /// Length of the slice the tree was built from (non-finite points included).
     input_len: usize,
 }
@@ -136,6 +149,160 @@ impl KnnBuffer {
     }
 }
 
+/// Reusable buffers of one rayon task answering query groups ([`KnnTree::map_all`]).
+#[derive(Debug, Default)]
+struct GroupScratch {
+    /// The candidates' leaf runs (leaf-order spans of the tree's points).
+    runs: Vec<(u32, u32)>,
+    /// The runs' bounding boxes, one array per bound and axis (scanned together per query).
+    run_lo: [Vec<f32>; 3],
+    run_hi: [Vec<f32>; 3],
+    /// Squared distance of one query to each run's box.
+    run_gap: Vec<f32>,
+    /// Candidates inside one query's bound: (squared distance, leaf-order index).
+    /// (Packed by [`pack`]: ordering the words orders the distances.)
+    picked: Vec<u64>,
+    /// The leaf nodes near the group.
+    leaves: Vec<u32>,
+    /// Bound on the k-th neighbour distance of each query in the group, metres.
+    bounds: Vec<f32>,
+    /// Distance of each query in the group from the group's centre, metres.
+    offsets: Vec<f32>,
+    /// The neighbours handed to the callback.
+    nbrs: Vec<Neighbour>,
+    /// The neighbours of the group's centre point.
+    centre: Vec<Neighbour>,
+    /// Tree-search buffer (group centre and fallbacks).
+    buf: KnnBuffer,
+}
+
+impl GroupScratch {
+    fn new(k: usize) -> Self {
+        Self { buf: KnnBuffer::with_capacity(k), nbrs: Vec::with_capacity(k), ..Self::default() }
+    }
+
+    /// Takes every leaf within `radius` of `q` as the candidates.
+    fn gather(&mut self, tree: &KnnTree, q: [f32; 3], radius: f32) {
+        self.leaves.clear();
+        tree.leaves_within(q, radius * radius, &mut self.leaves);
+        self.runs.clear();
+        for axis in 0..3 {
+            self.run_lo[axis].clear();
+            self.run_hi[axis].clear();
+        }
+        let mut total = 0usize;
+        for &leaf in &self.leaves {
+            let (Some(n), Some(bounds)) = (tree.nodes.get(leaf as usize), tree.boxes.get(leaf as usize)) else {
+                continue;
+            };
+            self.runs.push((n.left, n.right));
+            total += (n.right - n.left) as usize;
+            for axis in 0..3 {
+                self.run_lo[axis].push(bounds[axis]);
+                self.run_hi[axis].push(bounds[axis + 3]);
+            }
+        }
+        // Room for every candidate plus the one slot the branch-free compaction writes past
+        // the end; `select` never shrinks it.
+        if self.picked.len() <= total {
+            self.picked.resize(total + 1, 0);
+        }
+    }
+
+    /// The first `k` picked candidates (the answer of the last successful [`Self::select`]).
+    fn nearest(&self, k: usize) -> &[u64] {
+        self.picked.get(..k).unwrap_or(&[])
+    }
+
+    /// Leaves in `picked` the `k` candidates nearest to `q` (unordered) and returns the
+    /// squared k-th distance, provided at least `k` lie within `bound_sq`; `None` otherwise.
+    fn select(&mut self, tree: &KnnTree, q: [f32; 3], bound_sq: f32, k: usize) -> Option<f32> {
+        if k == 0 {
+            return Some(0.0);
+        }
+        // Admit candidates strictly nearer than `limit`; once `CROWD * k` are in, keep the k
+        // nearest and lower the limit to their k-th distance (a crowd of duplicates or a loose
+        // bound then costs a few selections, not one of every candidate).
+        let crowd = CROWD * k;
+        let mut limit = bound_sq.next_up();
+        let mut kept = 0usize;
+        let [lx, ly, lz] = &self.run_lo;
+        let [hx, hy, hz] = &self.run_hi;
+        self.run_gap.clear();
+        self.run_gap.extend(lx.iter().zip(ly).zip(lz).zip(hx.iter().zip(hy).zip(hz)).map(
+            |(((&lx, &ly), &lz), ((&hx, &hy), &hz))| {
+                let gx = (lx - q[0]).max(q[0] - hx).max(0.0);
+                let gy = (ly - q[1]).max(q[1] - hy).max(0.0);
+                let gz = (lz - q[2]).max(q[2] - hz).max(0.0);
+                gx * gx + gy * gy + gz * gz
+            },
+        ));
+        for (&(a, b), &gap) in self.runs.iter().zip(&self.run_gap) {
+            if gap >= limit {
+                continue;
+            }
+            let r = a as usize..b as usize;
+            let (Some(xs), Some(ys), Some(zs)) = (tree.xs.get(r.clone()), tree.ys.get(r.clone()), tree.zs.get(r))
+            else {
+                continue;
+            };
+            // Distances of the leaf (vectorised), then branch-free compaction: every candidate
+            // is written, only those inside the limit advance the end.
+            let mut dist = [f32::INFINITY; LEAF_SIZE];
+            for (((d, &x), &y), &z) in dist.iter_mut().zip(xs).zip(ys).zip(zs) {
+                let (dx, dy, dz) = (x - q[0], y - q[1], z - q[2]);
+                *d = dx * dx + dy * dy + dz * dz;
+            }
+            let Some(room) = self.picked.get_mut(kept..kept + xs.len() + 1) else { continue };
+            let mut taken = 0usize;
+            for (&d, item) in dist.iter().take(xs.len()).zip(a..) {
+                if let Some(slot) = room.get_mut(taken) {
+                    *slot = pack(d, item);
+                }
+                taken += usize::from(d < limit);
+            }
+            kept += taken;
+            if kept >= crowd {
+                limit = keep_nearest(&mut self.picked, kept, k);
+                kept = k;
+            }
+        }
+        if kept < k {
+            return None;
+        }
+        let kth = if kept > k {
+            keep_nearest(&mut self.picked, kept, k)
+        } else {
+            self.nearest(k).iter().map(|&p| unpack(p).0).fold(0.0, f32::max)
+        };
+        Some(kth)
+    }
+}
+
+/// Moves the `k` nearest of the first `kept` candidates to the front and returns the k-th
+/// squared distance.
+fn keep_nearest(picked: &mut [u64], kept: usize, k: usize) -> f32 {
+    let Some(front) = picked.get_mut(..kept) else { return f32::INFINITY };
+    if k == 0 || k > front.len() {
+        return f32::INFINITY;
+    }
+    let (_, kth, _) = front.select_nth_unstable(k - 1);
+    unpack(*kth).0
+}
+
+/// A candidate as one integer word: the squared distance's bits above the leaf-order index.
+/// Distances are non-negative, so their bit patterns order like the values.
+#[inline]
+fn pack(distance_sq: f32, item: u32) -> u64 {
+    (u64::from(distance_sq.to_bits()) << 32) | u64::from(item)
+}
+
+/// The (squared distance, leaf-order index) of a [`pack`]ed candidate.
+#[inline]
+fn unpack(word: u64) -> (f32, u32) {
+    (f32::from_bits((word >> 32) as u32), word as u32)
+}
+
 impl KnnTree {
     /// Builds the tree over the finite points of `positions` (in parallel for large inputs).
     ///
@@ -158,7 +325,8 @@ impl KnnTree {
         let coordinate = |a: usize| items.iter().map(|it| it.0[a]).collect();
         let (xs, ys, zs) = (coordinate(0), coordinate(1), coordinate(2));
         let original = items.iter().map(|it| it.1).collect();
-        Ok(Self { xs, ys, zs, original, nodes, input_len: positions.len() })
+        let boxes = leaf_boxes(&nodes, &items);
+        Ok(Self { xs, ys, zs, original, nodes, boxes, input_len: positions.len() })
     }
 
     /// Number of indexed (finite) points.
@@ -209,29 +377,39 @@ impl KnnTree {
     }
 
     /// Runs `f(input_index, neighbours)` for every indexed point with its `k` nearest
-    /// neighbours (itself included, in no particular order), walking the points in leaf order on rayon, and returns
-    /// the results in input order; points left out of the tree (non-finite) get `missing`.
+    /// neighbours (itself included, in no particular order) on rayon, and returns the results
+    /// in input order; points left out of the tree (non-finite) get `missing`.
+    ///
+    /// The points are processed in groups of neighbouring leaves (one subtree of at most
+    /// [`GROUP_POINTS`] points). One tree search finds the k-th neighbour distance `r0` of the
+    /// group's middle point `q0`; by the triangle inequality every other point `q` of the
+    /// group has its k-th neighbour within `r0 + |q - q0|`, so one gathering of the leaves
+    /// near `q0` holds every neighbour of the whole group, and each query is a short
+    /// vectorised scan of those candidates instead of its own tree search. A query that
+    /// finds fewer than `k` candidates inside its bound (rounding at the edge) falls back to
+    /// the tree search, so the result is always the exact k nearest.
     pub fn map_all<T, F>(&self, k: usize, missing: T, f: F) -> Vec<T>
     where
         T: Clone + Send + Sync,
         F: Fn(usize, &[Neighbour]) -> T + Sync,
     {
-        let in_leaf_order: Vec<T> = (0..self.len())
-            .into_par_iter()
-            .with_min_len(QUERY_CHUNK)
-            .map_init(
-                || (KnnBuffer::with_capacity(k), Vec::with_capacity(k)),
-                |(buf, nbrs), j| {
-                    let at = |c: &[f32]| c.get(j).copied().unwrap_or(f32::NAN);
-                    self.search_unsorted([at(&self.xs), at(&self.ys), at(&self.zs)], k, buf);
-                    nbrs.clear();
-                    nbrs.extend(
-                        buf.unsorted().map(|(d, i)| Neighbour { index: self.input_index(i), distance_sq_m2: d }),
-                    );
-                    f(self.input_index(j as u32), nbrs)
-                },
-            )
-            .collect();
+        let mut groups = Vec::new();
+        if let Some(range) = self.collect_groups(0, &mut groups) {
+            groups.push(range);
+        }
+        groups.sort_unstable_by_key(|g| g.0);
+        let mut in_leaf_order = vec![missing.clone(); self.len()];
+        let mut jobs = Vec::with_capacity(groups.len());
+        let mut rest = &mut in_leaf_order[..];
+        for &(start, end) in &groups {
+            let (slots, tail) = rest.split_at_mut(((end - start) as usize).min(rest.len()));
+            jobs.push((start as usize, slots));
+            rest = tail;
+        }
+        jobs.into_par_iter().with_min_len(QUERY_CHUNK / GROUP_POINTS).for_each_init(
+            || GroupScratch::new(k),
+            |scratch, (start, slots)| self.answer_group(start, slots, k, scratch, &f),
+        );
         let mut out = vec![missing; self.input_len];
         for (value, &i) in in_leaf_order.into_iter().zip(&self.original) {
             if let Some(slot) = out.get_mut(i as usize) {
@@ -239,6 +417,141 @@ impl KnnTree {
             }
         }
         out
+    }
+
+    /// Splits the subtree below `node` into query groups of at most [`GROUP_POINTS`] points
+    /// (leaf-order ranges): completed groups go to `out`, and a subtree small enough to join
+    /// its sibling comes back as a pending range.
+    fn collect_groups(&self, node: u32, out: &mut Vec<(u32, u32)>) -> Option<(u32, u32)> {
+        let n = self.nodes.get(node as usize)?;
+        if n.axis == LEAF {
+            return Some((n.left, n.right));
+        }
+        let left = self.collect_groups(n.left, out);
+        let right = self.collect_groups(n.right, out);
+        match (left, right) {
+            (Some(a), Some(b)) if (b.1 - a.0) as usize <= GROUP_POINTS => Some((a.0, b.1)),
+            _ => {
+                out.extend(left.into_iter().chain(right));
+                None
+            }
+        }
+    }
+
+    /// Answers the queries of leaf-order points `start..start + slots.len()` (see
+    /// [`Self::map_all`]), writing `f`'s results into `slots`.
+    fn answer_group<T, F>(&self, start: usize, slots: &mut [T], k: usize, s: &mut GroupScratch, f: &F)
+    where
+        F: Fn(usize, &[Neighbour]) -> T,
+    {
+        let point = |j: usize| {
+            let at = |c: &[f32]| c.get(j).copied().unwrap_or(f32::NAN);
+            [at(&self.xs), at(&self.ys), at(&self.zs)]
+        };
+        let distance = |a: [f32; 3], b: [f32; 3]| {
+            let (dx, dy, dz) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+            (dx * dx + dy * dy + dz * dz).sqrt()
+        };
+        let end = start + slots.len();
+        let (Some(gx), Some(gy), Some(gz)) =
+            (self.xs.get(start..end), self.ys.get(start..end), self.zs.get(start..end))
+        else {
+            return;
+        };
+        let q0 = point(start + slots.len() / 2);
+        self.search_unsorted(q0, k, &mut s.buf);
+        s.centre.clear();
+        s.centre.extend(s.buf.unsorted().map(|(d, i)| Neighbour { index: self.input_index(i), distance_sq_m2: d }));
+        let filled = s.centre.len() == k;
+        let r0 = s.buf.worst().max(0.0).sqrt();
+        // Each query's bound on its k-th distance (r0 + its offset from q0, widened a little
+        // against rounding) and the radius around q0 that covers the bound balls of the
+        // queries near q0; a query far from q0 joins in only once an answered neighbour has
+        // tightened its bound enough.
+        let widen = |r: f32| r * (1.0 + 1e-4) + 1e-6;
+        s.offsets.clear();
+        s.offsets.extend(gx.iter().zip(gy).zip(gz).map(|((&x, &y), &z)| distance([x, y, z], q0)));
+        s.bounds.clear();
+        s.bounds.extend(s.offsets.iter().map(|&o| widen(r0 + o)));
+        let reach = s
+            .offsets
+            .iter()
+            .zip(&s.bounds)
+            .filter(|&(&o, _)| o > 0.0 && o <= SHARE_REACH * r0)
+            .fold(0.0f32, |m, (&o, &b)| m.max(b + o));
+        if reach > 0.0 {
+            s.gather(self, q0, widen(reach));
+        }
+        for (jj, slot) in slots.iter_mut().enumerate() {
+            let j = start + jj;
+            let q = point(j);
+            if q == q0 {
+                // The group's centre (or a duplicate of it) has the centre's neighbours.
+                *slot = f(self.input_index(j as u32), &s.centre);
+                continue;
+            }
+            let bound = s.bounds.get(jj).copied().unwrap_or(f32::INFINITY);
+            let covered = bound + s.offsets.get(jj).copied().unwrap_or(f32::INFINITY) <= reach;
+            s.nbrs.clear();
+            let found = if filled && covered { s.select(self, q, bound * bound, k) } else { None };
+            let kth_sq = if let Some(kth_sq) = found {
+                s.nbrs.extend(s.picked.get(..k).unwrap_or(&[]).iter().map(|&p| {
+                    let (d, i) = unpack(p);
+                    Neighbour { index: self.input_index(i), distance_sq_m2: d }
+                }));
+                kth_sq
+            } else {
+                self.search_unsorted(q, k, &mut s.buf);
+                s.nbrs
+                    .extend(s.buf.unsorted().map(|(d, i)| Neighbour { index: self.input_index(i), distance_sq_m2: d }));
+                s.buf.worst()
+            };
+            // The answered query bounds the later ones, usually more tightly than q0 does.
+            let r = kth_sq.max(0.0).sqrt();
+            let later = jj + 1..;
+            if let (Some(bs), Some(xs), Some(ys), Some(zs)) =
+                (s.bounds.get_mut(later.clone()), gx.get(later.clone()), gy.get(later.clone()), gz.get(later))
+            {
+                for (((b, &x), &y), &z) in bs.iter_mut().zip(xs).zip(ys).zip(zs) {
+                    *b = b.min(widen(r + distance([x, y, z], q)));
+                }
+            }
+            *slot = f(self.input_index(j as u32), &s.nbrs);
+        }
+    }
+
+    /// Appends to `leaves` the leaf nodes whose cells come within `radius_sq` (squared) of `q`.
+    fn leaves_within(&self, q: [f32; 3], radius_sq: f32, leaves: &mut Vec<u32>) {
+        const STACK: usize = 48;
+        let mut stack = [(0u32, 0.0f32, [0.0f32; 3]); STACK];
+        let mut depth = 1usize;
+        while depth > 0 {
+            depth -= 1;
+            let Some(&(mut node, min_dist, offsets)) = stack.get(depth) else { return };
+            while let Some(&n) = self.nodes.get(node as usize) {
+                if n.axis == LEAF {
+                    leaves.push(node);
+                    break;
+                }
+                let axis = usize::from(n.axis);
+                let diff = q[axis] - n.split;
+                let (near, far) = if diff < 0.0 { (n.left, n.right) } else { (n.right, n.left) };
+                let old = offsets[axis];
+                let far_dist = min_dist - old * old + diff * diff;
+                if far_dist <= radius_sq {
+                    let mut far_offsets = offsets;
+                    far_offsets[axis] = diff;
+                    match stack.get_mut(depth) {
+                        Some(slot) => {
+                            *slot = (far, far_dist, far_offsets);
+                            depth += 1;
+                        }
+                        None => self.leaves_within(q, radius_sq, leaves),
+                    }
+                }
+                node = near;
+            }
+        }
     }
 
     /// Offers the points of leaf `n` to the buffer.
@@ -361,6 +674,25 @@ fn build_into(items: &mut [([f32; 3], u32)], base: usize, nodes: &mut Vec<Node>)
     }
 }
 
+/// The bounding box of each leaf's points (see [`KnnTree::boxes`]).
+fn leaf_boxes(nodes: &[Node], items: &[([f32; 3], u32)]) -> Vec<[f32; 6]> {
+    const EMPTY: [f32; 6] =
+        [f32::INFINITY, f32::INFINITY, f32::INFINITY, f32::NEG_INFINITY, f32::NEG_INFINITY, f32::NEG_INFINITY];
+    nodes
+        .iter()
+        .map(|n| {
+            let points = if n.axis == LEAF { items.get(n.left as usize..n.right as usize).unwrap_or(&[]) } else { &[] };
+            points.iter().fold(EMPTY, |mut b, (p, _)| {
+                for a in 0..3 {
+                    b[a] = b[a].min(p[a]);
+                    b[a + 3] = b[a + 3].max(p[a]);
+                }
+                b
+            })
+        })
+        .collect()
+}
+
 /// Appends a separately built subtree, shifting its child links by its new position.
 fn append_shifted(nodes: &mut Vec<Node>, sub: Vec<Node>) {
     let shift = nodes.len() as u32;
@@ -432,6 +764,44 @@ mod tests {
         for (i, d) in nearest_other.iter().enumerate().filter(|(i, _)| *i != 10) {
             assert_eq!(*d, Some(brute(&points, &points[i], 2)[1]), "point {i}");
         }
+    }
+
+    #[test]
+    fn map_all_is_exact_on_duplicates_rings_and_sparse_outliers() {
+        // The shapes that defeat shared candidates: a pile of identical points (a scanner's
+        // zero returns), scan rings (dense along, sparse across), far isolated points, and a
+        // cloud smaller than k.
+        let mut points = cloud(1_500, 21);
+        points.extend(std::iter::repeat_n(Point3::origin(), 300));
+        for ring in 0..6 {
+            let r = 3.0 + ring as f32 * 0.7;
+            points.extend((0..400).map(|i| {
+                let t = i as f32 * std::f32::consts::TAU / 400.0;
+                Point3::new(r * t.cos(), r * t.sin(), -1.5 + ring as f32 * 0.05)
+            }));
+        }
+        points.extend((0..20).map(|i| Point3::new(40.0 + i as f32 * 7.0, -30.0, i as f32)));
+        points[3] = Point3::new(f32::NAN, 0.0, 0.0);
+        let tree = KnnTree::build(&points).unwrap();
+        for k in [1usize, 3, 20, 64] {
+            let got = tree.map_all(k, Vec::new(), |i, nbrs| {
+                assert!(nbrs.iter().all(|nb| (points[nb.index] - points[i]).norm_squared() == nb.distance_sq_m2));
+                let mut d: Vec<f32> = nbrs.iter().map(|nb| nb.distance_sq_m2).collect();
+                d.sort_by(f32::total_cmp);
+                d
+            });
+            for (i, d) in got.iter().enumerate() {
+                if i == 3 {
+                    assert!(d.is_empty());
+                    continue;
+                }
+                assert_eq!(*d, brute(&points, &points[i], k), "k {k} point {i}");
+            }
+        }
+        let small = cloud(7, 5);
+        let tree = KnnTree::build(&small).unwrap();
+        assert!(tree.map_all(10, 0, |_, nbrs| nbrs.len()).iter().all(|&n| n == 7));
+        assert!(tree.map_all(0, 1, |_, nbrs| nbrs.len()).iter().all(|&n| n == 0));
     }
 
     #[test]
