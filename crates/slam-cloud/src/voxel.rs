@@ -20,6 +20,9 @@ pub enum VoxelMode {
 const MAX_VOXELS_PER_AXIS: i64 = 1 << 21;
 const EMPTY: u64 = u64::MAX;
 
+/// A thread keeps its voxel table for the next call up to this many slots (4 MiB).
+const MAX_KEPT_SLOTS: usize = 1 << 18;
+
 /// Open-addressing hash map from packed voxel key to voxel id (linear probing); a slot
 /// holds key and id together so a probe touches one cache line.
 pub(crate) struct VoxelTable {
@@ -37,6 +40,18 @@ impl VoxelTable {
 
     fn with_slots(cap: usize) -> Self {
         Self { slots: vec![(EMPTY, 0); cap], len: 0, shift: 64 - cap.trailing_zeros(), mask: cap - 1 }
+    }
+
+    /// Empties the table for reuse, keeping its slots unless they are too few for about `n`
+    /// keys or so many that clearing them would cost more than growing a fresh table.
+    fn clear(&mut self, n: usize) {
+        let wanted = 2 * n.max(512);
+        if wanted > self.slots.len() || self.slots.len() > 16 * wanted.next_power_of_two() {
+            *self = Self::with_capacity(n);
+        } else {
+            self.slots.fill((EMPTY, 0));
+            self.len = 0;
+        }
     }
 
     #[inline]
@@ -144,8 +159,26 @@ pub(crate) fn voxel_ids(positions: &[Point3<f32>], voxel_m: f32) -> Result<(Vec<
         return Ok((vec![u32::MAX; positions.len()], 0));
     };
     // A table sized for the worst case (one voxel per point) would not fit in cache; start
-    // smaller and grow. Consecutive points of a scan mostly share a voxel: skip the lookup then.
-    let mut table = VoxelTable::with_capacity(positions.len() / 8);
+    // smaller and grow. The table stays with the thread for the next call (a frame pipeline
+    // downsamples similar clouds over and over): no allocation, page faults or regrowth then.
+    // Consecutive points of a scan mostly share a voxel: skip the lookup then.
+    thread_local! {
+        static TABLE: std::cell::RefCell<Option<VoxelTable>> = const { std::cell::RefCell::new(None) };
+    }
+    TABLE.with(|cell| {
+        let mut kept = cell.borrow_mut();
+        let table = kept.get_or_insert_with(|| VoxelTable::with_capacity(positions.len() / 8));
+        table.clear(positions.len() / 8);
+        let ids = assign_ids(positions, &keyer, table);
+        if table.slots.len() > MAX_KEPT_SLOTS {
+            *kept = None;
+        }
+        Ok(ids)
+    })
+}
+
+/// The voxel id of every point (see [`voxel_ids`]) through an empty `table`.
+fn assign_ids(positions: &[Point3<f32>], keyer: &VoxelKeyer, table: &mut VoxelTable) -> (Vec<u32>, usize) {
     let mut next = 0u32;
     let (mut last_key, mut last_id) = (EMPTY, u32::MAX);
     let ids = positions
@@ -160,7 +193,7 @@ pub(crate) fn voxel_ids(positions: &[Point3<f32>], voxel_m: f32) -> Result<(Vec<
             last_id
         })
         .collect();
-    Ok((ids, next as usize))
+    (ids, next as usize)
 }
 
 /// Downsamples `cloud` to one point per occupied cube of edge `voxel_m` metres.
@@ -314,6 +347,22 @@ mod tests {
                 assert!((f64::from(got) - mean).abs() <= 0.5 + 1e-9, "channel {ch}: {got} vs {mean}");
             }
         }
+    }
+
+    #[test]
+    fn the_reused_table_gives_the_same_result_after_other_clouds() {
+        // The thread keeps its table between calls: a large cloud, a tiny one and a cloud far
+        // larger than the kept size in between must not change the next result.
+        let cloud = random_cloud(30_000, 7);
+        let first = voxel_downsample(&cloud, 0.2, VoxelMode::Centroid).unwrap();
+        for (n, voxel) in [(3usize, 0.2f32), (200_000, 0.001), (30_000, 0.05)] {
+            let other = random_cloud(n, 8);
+            let (ids, voxels) = voxel_ids(&other.positions, voxel).unwrap();
+            assert!(ids.iter().all(|&id| (id as usize) < voxels));
+        }
+        let again = voxel_downsample(&cloud, 0.2, VoxelMode::Centroid).unwrap();
+        assert_eq!(first.positions, again.positions);
+        assert_eq!(first.colors, again.colors);
     }
 
     #[test]
