@@ -102,29 +102,35 @@ fn build(
     let step = opts.pixel_step as usize;
     let w = width as usize;
     let (z_min, z_max) = (opts.min_depth_m, opts.max_depth_m);
-    // Appends the points of row `v` (every `step`-th column) whose depth is in range.
-    let row_points = |v: usize, zs: &mut [f32], pos: &mut Vec<Point3<f32>>, pix: &mut Vec<u32>| {
+    // Appends the points of row `v` (every `step`-th column) whose depth is in range: the
+    // kept columns are first listed branch-free in `cols` (one slot past the row for the
+    // unconditional write), then the points are built from that exact-size list.
+    let row_points = |v: usize, zs: &mut [f32], cols: &mut [u32], pos: &mut Vec<Point3<f32>>, pix: &mut Vec<u32>| {
         depth_row(v, zs);
         let y_scale = (v as f32 - cy) * inv_fy;
         let mask_row = opts.mask.and_then(|m| m.get(v * w..(v + 1) * w));
-        for u in (0..w).step_by(step) {
-            let z = zs.get(u).copied().unwrap_or(f32::NAN);
-            if !(z >= z_min && z <= z_max && z.is_finite()) {
-                continue;
+        let mut n = 0usize;
+        for (u, &z) in zs.iter().enumerate().step_by(step) {
+            let keep = z >= z_min && z <= z_max && z < f32::INFINITY;
+            let keep = keep && mask_row.is_none_or(|m| m.get(u).copied().unwrap_or(false));
+            if let Some(slot) = cols.get_mut(n) {
+                *slot = u as u32;
             }
-            if opts.mask.is_some() && !mask_row.and_then(|m| m.get(u)).copied().unwrap_or(false) {
-                continue;
-            }
-            pos.push(Point3::new((u as f32 - cx) * inv_fx * z, y_scale * z, z));
-            pix.push((v * w + u) as u32);
+            n += usize::from(keep);
         }
+        let kept = cols.get(..n).unwrap_or(&[]);
+        pos.extend(kept.iter().map(|&u| {
+            let z = zs.get(u as usize).copied().unwrap_or(f32::NAN);
+            Point3::new((u as f32 - cx) * inv_fx * z, y_scale * z, z)
+        }));
+        pix.extend(kept.iter().map(|&u| (v * w) as u32 + u));
     };
     let rows: Vec<usize> = (0..height as usize).step_by(step).collect();
     let (positions, pixels) = if opts.stride > 1 {
         // Every `stride`-th valid pixel in row-major order: a count across rows, so one pass.
-        let (mut pos, mut pix, mut zs) = (Vec::new(), Vec::new(), vec![0.0; w]);
+        let (mut pos, mut pix, mut zs, mut cols) = (Vec::new(), Vec::new(), vec![0.0; w], vec![0; w + 1]);
         for &v in &rows {
-            row_points(v, &mut zs, &mut pos, &mut pix);
+            row_points(v, &mut zs, &mut cols, &mut pos, &mut pix);
         }
         pos.into_iter().zip(pix).step_by(opts.stride).unzip()
     } else {
@@ -132,27 +138,60 @@ fn build(
             .par_chunks(ROWS_PER_BAND)
             .map(|band| {
                 let cap = band.len() * w.div_ceil(step);
-                let (mut pos, mut pix, mut zs) = (Vec::with_capacity(cap), Vec::with_capacity(cap), vec![0.0; w]);
+                let (mut pos, mut pix) = (Vec::with_capacity(cap), Vec::with_capacity(cap));
+                let (mut zs, mut cols) = (vec![0.0; w], vec![0; w + 1]);
                 for &v in band {
-                    row_points(v, &mut zs, &mut pos, &mut pix);
+                    row_points(v, &mut zs, &mut cols, &mut pos, &mut pix);
                 }
                 (pos, pix)
             })
             .collect();
-        if bands.len() == 1 {
-            bands.into_iter().next().unwrap_or_default()
-        } else {
-            let total: usize = bands.iter().map(|b| b.0.len()).sum();
-            let (mut pos, mut pix) = (Vec::with_capacity(total), Vec::with_capacity(total));
-            for (p, x) in &bands {
-                pos.extend_from_slice(p);
-                pix.extend_from_slice(x);
-            }
-            (pos, pix)
-        }
+        if bands.len() == 1 { bands.into_iter().next().unwrap_or_default() } else { concat_bands(&bands) }
     };
-    let colors = colour.map(|c| pixels.iter().map(|&i| c.at(i as usize)).collect());
+    let colors = colour.map(|c| pixels.par_iter().with_min_len(4096).map(|&i| c.at(i as usize)).collect());
     PointCloud { positions, colors, normals: None, covariances: None, pixels: Some(pixels) }
+}
+
+/// Concatenates the bands' points and pixels in order, copying the bands in parallel into
+/// their spans of the outputs (a serial copy of a 640x480 frame's points was about a quarter
+/// of its conversion time).
+fn concat_bands(bands: &[(Vec<Point3<f32>>, Vec<u32>)]) -> (Vec<Point3<f32>>, Vec<u32>) {
+    let total: usize = bands.iter().map(|b| b.0.len()).sum();
+    let (mut positions, mut pixels) = (Vec::with_capacity(total), Vec::with_capacity(total));
+    let mut jobs = Vec::with_capacity(bands.len());
+    let (mut pos_rest, mut pix_rest) = (positions.spare_capacity_mut(), pixels.spare_capacity_mut());
+    for (pos, pix) in bands {
+        if pos.len() != pix.len() || pos.len() > pos_rest.len() || pix.len() > pix_rest.len() {
+            break;
+        }
+        let (pos_span, pos_tail) = std::mem::take(&mut pos_rest).split_at_mut(pos.len());
+        let (pix_span, pix_tail) = std::mem::take(&mut pix_rest).split_at_mut(pix.len());
+        (pos_rest, pix_rest) = (pos_tail, pix_tail);
+        jobs.push((pos_span, pos.as_slice(), pix_span, pix.as_slice()));
+    }
+    let copied: usize = jobs
+        .into_par_iter()
+        .map(|(pos_span, pos, pix_span, pix)| {
+            pos_span.write_copy_of_slice(pos);
+            pix_span.write_copy_of_slice(pix);
+            pos.len()
+        })
+        .sum();
+    if copied == total {
+        // SAFETY: the spans partition the first `total` spare slots of both vectors (every
+        // band's points and pixels have the same count) and each was fully written above.
+        unsafe {
+            positions.set_len(total);
+            pixels.set_len(total);
+        }
+    } else {
+        // Not reachable (a band pushes a point and its pixel together); stay correct anyway.
+        for (pos, pix) in bands {
+            positions.extend_from_slice(pos);
+            pixels.extend_from_slice(pix);
+        }
+    }
+    (positions, pixels)
 }
 
 /// Where point colours come from: interleaved RGB or grey bytes, row-major.

@@ -35,6 +35,8 @@ fn fronto_parallel_and_slanted_planes_are_reconstructed_on_the_plane() {
         let cloud = from_disparity(&disp, &rig, None, &DisparityToCloud::default()).unwrap();
         assert_eq!(cloud.len(), 640 * 480);
         let pixels = cloud.pixels.as_ref().unwrap();
+        // Bands of rows are converted in parallel: the points still come in row-major order.
+        assert!(pixels.windows(2).all(|w| w[0] < w[1]));
         for (p, &px) in cloud.positions.iter().zip(pixels) {
             let q = p.cast::<f64>();
             assert!((n.dot(&q.coords) - c).abs() < 1e-4 * c, "off the plane: {p:?}");
