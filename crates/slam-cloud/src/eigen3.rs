@@ -25,6 +25,47 @@ pub fn symmetric_eigenvalues(c: &Matrix3<f64>) -> [f64; 3] {
     [smallest, middle, largest]
 }
 
+/// The smallest eigenvalue of a symmetric matrix (what a normal needs), without the
+/// trigonometric functions of [`symmetric_eigenvalues`]: with `C = qI + 2p B`, the eigenvalues
+/// are `q + 2p t` for the roots `t` of `4t^3 - 3t = det(B) / 2` in [-1, 1]. Newton's method from
+/// a point left of the smallest root climbs monotonically to it (the cubic is increasing and
+/// concave there); it converges quadratically unless the two smallest eigenvalues (nearly)
+/// coincide, where any vector of their plane is as good a normal as the exact one.
+pub fn smallest_symmetric_eigenvalue(c: &Matrix3<f64>) -> f64 {
+    let (xx, yy, zz) = (c[(0, 0)], c[(1, 1)], c[(2, 2)]);
+    let (xy, xz, yz) = (c[(0, 1)], c[(0, 2)], c[(1, 2)]);
+    let p1 = xy * xy + xz * xz + yz * yz;
+    if p1 <= f64::EPSILON * (xx.abs() + yy.abs() + zz.abs()).powi(2) {
+        return xx.min(yy).min(zz);
+    }
+    let q = (xx + yy + zz) / 3.0;
+    let (a, b, d) = (xx - q, yy - q, zz - q);
+    let p = ((a * a + b * b + d * d + 2.0 * p1) / 6.0).sqrt();
+    // det(C - qI) / (2 p^3) = det(B) / 2.
+    let det = a * (b * d - yz * yz) - xy * (xy * d - yz * xz) + xz * (xy * yz - b * xz);
+    let r = (det / (2.0 * p * p * p)).clamp(-1.0, 1.0);
+    // Start at the left end, or at λ = 0 when that is further right: a covariance has no
+    // negative eigenvalue, and for a flat neighbourhood (the common case) λ = 0 is nearly the
+    // answer.
+    let mut t = if q >= 0.0 { (-q / (2.0 * p)).max(-1.0) } else { -1.0 };
+    for _ in 0..NEWTON_STEPS {
+        let slope = 12.0 * t * t - 3.0;
+        if slope <= 0.0 {
+            break;
+        }
+        let step = (4.0 * t * t * t - 3.0 * t - r) / slope;
+        t = (t - step).min(-0.5);
+        if step.abs() < 1e-12 {
+            break;
+        }
+    }
+    q + 2.0 * p * t
+}
+
+/// Newton steps of [`smallest_symmetric_eigenvalue`] at most (quadratic convergence needs
+/// about five from t = -1; the rest serve near-double roots).
+const NEWTON_STEPS: usize = 24;
+
 /// A unit eigenvector of symmetric `c` for eigenvalue `lambda`: the longest cross product of
 /// two rows of `c - lambda I` (those rows span the orthogonal complement). Falls back to the
 /// axis of the smallest diagonal entry of `c - lambda I` when the eigenvalue is (near) triple.
@@ -83,6 +124,23 @@ mod tests {
             worst = worst.max(1.0 - v.dot(&truth).abs());
         }
         assert!(worst < 1e-9, "worst 1-|cos| = {worst}");
+    }
+
+    #[test]
+    fn smallest_eigenvalue_without_trigonometry_matches() {
+        // Random rotations of spectra from well separated to (nearly) double smallest values.
+        for i in 0..2_000 {
+            let t = i as f64;
+            let rot = Rotation3::from_euler_angles(t * 0.37, t * 0.11 - 1.0, t * 0.029);
+            let small = [1e-6, 1e-3, 0.3, 0.499, 0.5][i % 5];
+            let d = Matrix3::from_diagonal(&Vector3::new(small * (1.0 + (t * 0.3).sin() * 0.1), 0.5, 2.0 + (t * 0.7).sin()));
+            let c = rot.matrix() * d * rot.matrix().transpose();
+            let want = symmetric_eigenvalues(&c)[0];
+            let got = smallest_symmetric_eigenvalue(&c);
+            assert!((got - want).abs() < 1e-9 * (1.0 + want.abs()), "{got} vs {want} ({i})");
+        }
+        assert_eq!(smallest_symmetric_eigenvalue(&Matrix3::from_diagonal(&Vector3::new(3.0, 1.0, 2.0))), 1.0);
+        assert!((smallest_symmetric_eigenvalue(&(Matrix3::identity() * 2.0)) - 2.0).abs() < 1e-12);
     }
 
     #[test]

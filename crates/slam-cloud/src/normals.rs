@@ -2,7 +2,7 @@
 
 use nalgebra::{Matrix3, Point3, Vector3};
 
-use crate::eigen3::{symmetric_eigenvalues, symmetric_eigenvector};
+use crate::eigen3::{smallest_symmetric_eigenvalue, symmetric_eigenvector};
 use crate::error::{Error, Result};
 use crate::neighbours::{Neighbour, NeighbourIndex};
 use crate::point_cloud::PointCloud;
@@ -99,7 +99,7 @@ pub fn estimate_normals_with(
     let positions = &cloud.positions;
     let normals = index.map_all(k, Vector3::zeros(), |i, nbrs| {
         let Some((_, cov)) = neighbourhood_stats(positions, nbrs) else { return Vector3::zeros() };
-        let lambda = symmetric_eigenvalues(&cov)[0];
+        let lambda = smallest_symmetric_eigenvalue(&cov);
         let n = symmetric_eigenvector(&cov, lambda).cast::<f32>();
         let to_view = positions.get(i).map_or(Vector3::zeros(), |p| viewpoint - p);
         if n.dot(&to_view) < 0.0 { -n } else { n }
