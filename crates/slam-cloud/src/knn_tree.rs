@@ -6,10 +6,11 @@
 //! "k neighbours of every point" workload instead: points are stored contiguously in leaf
 //! order (a leaf is one cache-friendly run), leaves hold up to [`LEAF_SIZE`] points, the
 //! search keeps the k best in a caller-owned k-slot max-heap and prunes with the incremental
-//! squared distance to each cell, and whole-cloud queries walk the points in leaf order so
-//! that consecutive queries touch the same memory. On the Velodyne pair (1 thread) it answers
-//! 10-NN of every point 1.3-1.5x faster than kiddo and 1-NN 1.5-3.5x faster
-//! (`benches/kdtree_peers.py`).
+//! squared distance to each cell. Whole-cloud queries ([`KnnTree::map_all`]) go further:
+//! neighbouring points share one gathering of candidate leaves and each scans only those,
+//! which halves the time of 20-NN of every point against one tree search per point. On the
+//! Velodyne pair (1 thread) single queries answer 10-NN 1.3-1.5x faster than kiddo and 1-NN
+//! 1.5-3.5x faster (`benches/kdtree_peers.py`).
 
 use nalgebra::Point3;
 use rayon::prelude::*;
@@ -32,6 +33,10 @@ pub const GROUP_POINTS: usize = 24;
 /// A query shares its group's candidates only within this many k-th neighbour distances of
 /// the group's centre (beyond, it searches the tree itself).
 const SHARE_REACH: f32 = 2.0;
+
+/// A query first looks for its neighbours within this factor of the previous query's k-th
+/// distance (falling back to its safe bound when fewer than k lie inside).
+const OPTIMISM: f32 = 1.05;
 
 /// A query's admitted candidates are cut back to the k nearest when they reach `CROWD * k`.
 const CROWD: usize = 4;
@@ -286,9 +291,27 @@ fn keep_nearest(picked: &mut [u64], kept: usize, k: usize) -> f32 {
     if k == 0 || k > front.len() {
         return f32::INFINITY;
     }
+    if front.len() - k <= FEW_EXTRA {
+        // Barely more than k (the usual case with a tight limit): drop the farthest few.
+        let mut len = front.len();
+        while len > k {
+            let Some(tail) = front.get(len - 1).copied() else { break };
+            let far =
+                front.iter().take(len).enumerate().fold((0, 0u64), |m, (i, &w)| if w > m.1 { (i, w) } else { m }).0;
+            if let Some(slot) = front.get_mut(far) {
+                *slot = tail;
+            }
+            len -= 1;
+        }
+        return unpack(front.iter().take(k).copied().max().unwrap_or(0)).0;
+    }
     let (_, kth, _) = front.select_nth_unstable(k - 1);
     unpack(*kth).0
 }
+
+/// Up to this many candidates beyond k are dropped one farthest at a time instead of by a
+/// selection.
+const FEW_EXTRA: usize = 6;
 
 /// A candidate as one integer word: the squared distance's bits above the leaf-order index.
 /// Distances are non-negative, so their bit patterns order like the values.
@@ -385,9 +408,12 @@ impl KnnTree {
     /// group's middle point `q0`; by the triangle inequality every other point `q` of the
     /// group has its k-th neighbour within `r0 + |q - q0|`, so one gathering of the leaves
     /// near `q0` holds every neighbour of the whole group, and each query is a short
-    /// vectorised scan of those candidates instead of its own tree search. A query that
-    /// finds fewer than `k` candidates inside its bound (rounding at the edge) falls back to
-    /// the tree search, so the result is always the exact k nearest.
+    /// scan of those candidates instead of its own tree search. Each answered query tightens
+    /// the bounds of the later ones, and a query first tries a limit just above the previous
+    /// query's k-th distance (neighbouring points have similar ones), so it usually admits
+    /// barely more than k candidates. A query that finds fewer than `k` candidates inside its
+    /// bound, or whose bound reaches outside the gathered leaves, falls back to the tree
+    /// search, so the result is always the exact k nearest.
     pub fn map_all<T, F>(&self, k: usize, missing: T, f: F) -> Vec<T>
     where
         T: Clone + Send + Sync,
@@ -482,6 +508,7 @@ impl KnnTree {
         if reach > 0.0 {
             s.gather(self, q0, widen(reach));
         }
+        let mut last_r = r0;
         for (jj, slot) in slots.iter_mut().enumerate() {
             let j = start + jj;
             let q = point(j);
@@ -493,7 +520,17 @@ impl KnnTree {
             let bound = s.bounds.get(jj).copied().unwrap_or(f32::INFINITY);
             let covered = bound + s.offsets.get(jj).copied().unwrap_or(f32::INFINITY) <= reach;
             s.nbrs.clear();
-            let found = if filled && covered { s.select(self, q, bound * bound, k) } else { None };
+            // First try a tight guess (neighbouring points have similar k-th distances), then
+            // the safe bound: any limit inside the covered ball gives the exact answer as soon
+            // as k candidates fall within it.
+            let guess = widen(last_r * OPTIMISM);
+            let found = if !(filled && covered) {
+                None
+            } else if guess < bound {
+                s.select(self, q, guess * guess, k).or_else(|| s.select(self, q, bound * bound, k))
+            } else {
+                s.select(self, q, bound * bound, k)
+            };
             let kth_sq = if let Some(kth_sq) = found {
                 s.nbrs.extend(s.picked.get(..k).unwrap_or(&[]).iter().map(|&p| {
                     let (d, i) = unpack(p);
@@ -508,6 +545,9 @@ impl KnnTree {
             };
             // The answered query bounds the later ones, usually more tightly than q0 does.
             let r = kth_sq.max(0.0).sqrt();
+            if r.is_finite() {
+                last_r = r;
+            }
             let later = jj + 1..;
             if let (Some(bs), Some(xs), Some(ys), Some(zs)) =
                 (s.bounds.get_mut(later.clone()), gx.get(later.clone()), gy.get(later.clone()), gz.get(later))
