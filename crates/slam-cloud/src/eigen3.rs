@@ -133,7 +133,11 @@ mod tests {
             let t = i as f64;
             let rot = Rotation3::from_euler_angles(t * 0.37, t * 0.11 - 1.0, t * 0.029);
             let small = [1e-6, 1e-3, 0.3, 0.499, 0.5][i % 5];
-            let d = Matrix3::from_diagonal(&Vector3::new(small * (1.0 + (t * 0.3).sin() * 0.1), 0.5, 2.0 + (t * 0.7).sin()));
+            let d = Matrix3::from_diagonal(&Vector3::new(
+                small * (1.0 + (t * 0.3).sin() * 0.1),
+                0.5,
+                2.0 + (t * 0.7).sin(),
+            ));
             let c = rot.matrix() * d * rot.matrix().transpose();
             let want = symmetric_eigenvalues(&c)[0];
             let got = smallest_symmetric_eigenvalue(&c);
