@@ -8,8 +8,10 @@ use crate::point_cloud::PointCloud;
 
 /// Indices of the points to keep under the statistical test: for each point the mean
 /// distance to its `k` nearest neighbours (itself excluded) is computed; points whose mean
-/// exceeds `global mean + std_ratio * global std` are outliers. Non-finite points are never kept.
-/// Indices are ascending.
+/// exceeds `global mean + std_ratio * global std` are outliers. A point whose mean is zero
+/// (more than `k` copies of one position, such as a scanner's pile of no-return points at the
+/// origin) is dropped too and left out of the statistics, as Open3D does. Non-finite points
+/// are never kept. Indices are ascending.
 pub fn statistical_outlier_indices(cloud: &PointCloud, k: usize, std_ratio: f32) -> Result<Vec<usize>> {
     cloud.validate()?;
     if k == 0 || !std_ratio.is_finite() {
@@ -29,19 +31,15 @@ pub fn statistical_outlier_indices(cloud: &PointCloud, k: usize, std_ratio: f32)
             .fold((0.0f64, 0usize), |(s, n), nb| (s + f64::from(nb.distance_sq_m2.sqrt()), n + 1));
         if n == 0 { f32::NAN } else { (sum / n as f64) as f32 }
     });
-    let finite: Vec<f64> = mean_dist.iter().filter(|d| d.is_finite()).map(|&d| f64::from(d)).collect();
+    let usable = |d: f32| d.is_finite() && d > 0.0;
+    let finite: Vec<f64> = mean_dist.iter().filter(|&&d| usable(d)).map(|&d| f64::from(d)).collect();
     if finite.is_empty() {
         return Ok(Vec::new());
     }
     let mean = finite.iter().sum::<f64>() / finite.len() as f64;
     let var = finite.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / (finite.len().max(2) - 1) as f64;
     let threshold = mean + f64::from(std_ratio) * var.sqrt();
-    Ok(mean_dist
-        .iter()
-        .enumerate()
-        .filter(|(_, d)| d.is_finite() && f64::from(**d) <= threshold)
-        .map(|(i, _)| i)
-        .collect())
+    Ok(mean_dist.iter().enumerate().filter(|&(_, &d)| usable(d) && f64::from(d) <= threshold).map(|(i, _)| i).collect())
 }
 
 /// Indices of the points with at least `min_neighbours` other points within `radius_m`
@@ -113,6 +111,18 @@ mod tests {
         assert!(kept_surface as f64 >= 0.98 * surface as f64, "only {kept_surface} of {surface} surface points kept");
         let filtered = remove_statistical_outliers(&cloud, 10, 1.0).unwrap();
         assert_eq!(filtered.len(), kept.len());
+    }
+
+    #[test]
+    fn statistical_drops_a_pile_of_identical_points() {
+        // A scanner's no-return points all sit at the origin: each has k neighbours at
+        // distance zero, which is no evidence of a surface.
+        let (mut cloud, surface) = plane_with_outliers(0);
+        cloud.positions.extend(std::iter::repeat_n(Point3::new(0.5, 0.5, -2.0), 40));
+        let kept = statistical_outlier_indices(&cloud, 10, 3.0).unwrap();
+        assert!(kept.iter().all(|&i| i < surface), "the pile survived");
+        // (The grid's border points have farther neighbours; a few of them go too.)
+        assert!(kept.len() as f64 >= 0.95 * surface as f64, "{} of {surface} surface points kept", kept.len());
     }
 
     #[test]
