@@ -25,8 +25,8 @@ pub fn knn_covariances(points: &[Point3<f32>], k: usize) -> Vec<Matrix3<f32>> {
 /// (eigenvector of the smallest eigenvalue, closed form) of a raw covariance.
 pub fn regularise(cov: &Matrix3<f32>) -> (Matrix3<f32>, Vector3<f32>) {
     let c = cov.cast::<f64>();
-    let lambda = slam_cloud::eigen3::symmetric_eigenvalues(&c);
-    let n = slam_cloud::eigen3::symmetric_eigenvector(&c, lambda[0]);
+    let lambda = slam_cloud::eigen3::smallest_symmetric_eigenvalue(&c);
+    let n = slam_cloud::eigen3::symmetric_eigenvector(&c, lambda);
     let n = if n.iter().all(|v| v.is_finite()) && n.norm() > 0.5 { n.normalize() } else { Vector3::z() };
     let reg = Matrix3::identity() - n * n.transpose() * (1.0 - GICP_EPSILON as f64);
     (reg.cast::<f32>(), n.cast::<f32>())
