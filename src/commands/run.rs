@@ -15,6 +15,7 @@ use slam_map::odometry::{FrameReport, OdometrySettings, StereoOdometry};
 use slam_map::voxel_map::ExportFilter;
 
 use super::input::{InputArgs, open_source};
+use slam_camera::StereoSource;
 
 /// Arguments of `slam-rs run`.
 #[derive(Debug, clap::Args)]
@@ -91,8 +92,12 @@ fn write_trajectories(dir: &Path, traj: &Trajectory) -> anyhow::Result<()> {
 }
 
 /// Runs `slam-rs run`.
+/// Frames decoded ahead of the odometry (file decoding overlaps processing).
+const FRAMES_READ_AHEAD: usize = 2;
+
 pub fn run(args: RunArgs) -> anyhow::Result<()> {
-    let mut source = open_source(&args.input, &args.input_args)?;
+    // Frames are read and decoded on a thread of their own, ahead of the odometry.
+    let mut source = slam_camera::Prefetched::new(open_source(&args.input, &args.input_args)?, FRAMES_READ_AHEAD);
     let rig = *source.rig();
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let ground_truth: Option<Vec<Pose>> = match &args.gt {

@@ -240,6 +240,9 @@ struct RunOutput {
     odometry: StereoOdometry,
 }
 
+/// Frames decoded ahead of the odometry by `run` (file decoding overlaps processing).
+const FRAMES_READ_AHEAD: usize = 2;
+
 fn run_source(
     source: &mut dyn StereoSource,
     settings: OdometrySettings,
@@ -347,7 +350,8 @@ pub fn run<'py>(
     disparity_offset: f64,
     depth_taper: f32,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let mut source = open_input(input)?;
+    // Frames are read and decoded on a thread of their own, one frame ahead of the odometry.
+    let mut source = slam_camera::Prefetched::new(open_input(input)?, FRAMES_READ_AHEAD);
     let defaults = OdometrySettings::default();
     let s = settings(
         source.rig(),
@@ -362,7 +366,7 @@ pub fn run<'py>(
         Refinements { huber, disparity_offset, depth_taper },
     )?;
     let num_disparities = s.matcher.num_disparities;
-    let result = py.detach(|| run_source(source.as_mut(), s, max_frames)).py()?;
+    let result = py.detach(|| run_source(&mut source, s, max_frames)).py()?;
     if result.reports.is_empty() {
         return Err(invalid(format!("input: no frame could be processed ({} skipped)", result.skipped.len())));
     }
