@@ -70,20 +70,24 @@ const NEWTON_STEPS: usize = 24;
 /// two rows of `c - lambda I` (those rows span the orthogonal complement). Falls back to the
 /// axis of the smallest diagonal entry of `c - lambda I` when the eigenvalue is (near) triple.
 pub fn symmetric_eigenvector(c: &Matrix3<f64>, lambda: f64) -> Vector3<f64> {
-    let m = c - Matrix3::identity() * lambda;
-    let r0 = m.row(0).transpose();
-    let r1 = m.row(1).transpose();
-    let r2 = m.row(2).transpose();
-    let candidates = [r0.cross(&r1), r0.cross(&r2), r1.cross(&r2)];
-    let mut best = candidates[0];
-    let mut best_norm = best.norm_squared();
-    for cand in &candidates[1..] {
-        let n = cand.norm_squared();
-        if n > best_norm {
-            best = *cand;
-            best_norm = n;
-        }
-    }
+    // Rows of the symmetric C - lambda I, in scalars (the nalgebra row views cost twice as much).
+    let (a, b, d) = (c[(0, 0)] - lambda, c[(1, 1)] - lambda, c[(2, 2)] - lambda);
+    let (xy, xz, yz) = (c[(0, 1)], c[(0, 2)], c[(1, 2)]);
+    let r0 = Vector3::new(a, xy, xz);
+    let r1 = Vector3::new(xy, b, yz);
+    let r2 = Vector3::new(xz, yz, d);
+    let cross = |u: &Vector3<f64>, v: &Vector3<f64>| {
+        Vector3::new(u.y * v.z - u.z * v.y, u.z * v.x - u.x * v.z, u.x * v.y - u.y * v.x)
+    };
+    let (c01, c02, c12) = (cross(&r0, &r1), cross(&r0, &r2), cross(&r1, &r2));
+    let (n01, n02, n12) = (c01.norm_squared(), c02.norm_squared(), c12.norm_squared());
+    let (best, best_norm) = if n01 >= n02 && n01 >= n12 {
+        (c01, n01)
+    } else if n02 >= n12 {
+        (c02, n02)
+    } else {
+        (c12, n12)
+    };
     if best_norm > 0.0 && best_norm.is_finite() {
         return best / best_norm.sqrt();
     }
