@@ -1,16 +1,25 @@
 //! Nearest-neighbour search over a fixed point set (an immutable, cache-friendly kd-tree).
 
 use crate::error::{Error, Result};
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use kiddo::{Eytzinger, FlatVec, KdTree, SquaredEuclidean};
 use nalgebra::Point3;
 use std::num::NonZero;
 
 /// Reusable query scratch of [`KdTree3`].
 pub type Scratch = kiddo::QueryScratch<kiddo::Eytzinger, f32, 3>;
 
+/// Points per kiddo leaf.
+const BUCKET: usize = 16;
+
+/// The kiddo tree: Eytzinger-ordered stems over one flat leaf array of 16-point buckets.
+/// kiddo's default immutable tree (leaf arenas of 32 points) answered the registration's
+/// 1-NN queries 1.3-1.55x slower here (Velodyne pair at 0.1 / 0.25 m voxels, the bunny at
+/// 2 mm, 1 thread) and built no faster.
+type Tree = KdTree<f32, u32, Eytzinger, FlatVec<f32, u32, 3, BUCKET>, 3, BUCKET>;
+
 /// Immutable kd-tree over `f32` 3-D points; items are indices into the input slice.
 pub struct KdTree3 {
-    tree: ImmutableKdTree<f32, 3>,
+    tree: Tree,
     len: usize,
 }
 
@@ -27,7 +36,7 @@ impl KdTree3 {
             return Err(Error::EmptyCloud { what: "kd-tree" });
         }
         let coords: Vec<[f32; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
-        let tree = ImmutableKdTree::new_from_slice(&coords).map_err(|e| Error::KdTree(format!("{e:?}")))?;
+        let tree = Tree::new_from_slice(&coords).map_err(|e| Error::KdTree(format!("{e:?}")))?;
         Ok(Self { tree, len: points.len() })
     }
 
