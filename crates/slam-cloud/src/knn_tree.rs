@@ -51,6 +51,22 @@ struct Node {
     right: u32,
 }
 
+impl Node {
+    /// The child on the query's side of this split node, and the other child with the squared
+    /// distance from the query to its cell and the per-axis offsets to that cell (the cell of
+    /// this node is at `min_dist` with `offsets`; crossing the split replaces this axis' offset).
+    #[inline]
+    fn sides(self, q: [f32; 3], min_dist: f32, offsets: [f32; 3]) -> (u32, (u32, f32, [f32; 3])) {
+        let axis = usize::from(self.axis).min(2);
+        let diff = q[axis] - self.split;
+        let (near, far) = if diff < 0.0 { (self.left, self.right) } else { (self.right, self.left) };
+        let old = offsets[axis];
+        let mut far_offsets = offsets;
+        far_offsets[axis] = diff;
+        (near, (far, min_dist - old * old + diff * diff, far_offsets))
+    }
+}
+
 /// `Node::axis` of a leaf.
 const LEAF: u8 = 3;
 
@@ -573,14 +589,8 @@ impl KnnTree {
                     leaves.push(node);
                     break;
                 }
-                let axis = usize::from(n.axis);
-                let diff = q[axis] - n.split;
-                let (near, far) = if diff < 0.0 { (n.left, n.right) } else { (n.right, n.left) };
-                let old = offsets[axis];
-                let far_dist = min_dist - old * old + diff * diff;
+                let (near, (far, far_dist, far_offsets)) = n.sides(q, min_dist, offsets);
                 if far_dist <= radius_sq {
-                    let mut far_offsets = offsets;
-                    far_offsets[axis] = diff;
                     match stack.get_mut(depth) {
                         Some(slot) => {
                             *slot = (far, far_dist, far_offsets);
@@ -631,15 +641,8 @@ impl KnnTree {
                     self.scan_leaf(n, q, buf);
                     break;
                 }
-                let axis = usize::from(n.axis);
-                let diff = q[axis] - n.split;
-                let (near, far) = if diff < 0.0 { (n.left, n.right) } else { (n.right, n.left) };
-                // Squared distance from the query to the far cell: replace this axis' offset.
-                let old = offsets[axis];
-                let far_dist = min_dist - old * old + diff * diff;
+                let (near, (far, far_dist, far_offsets)) = n.sides(q, min_dist, offsets);
                 if far_dist < buf.worst() {
-                    let mut far_offsets = offsets;
-                    far_offsets[axis] = diff;
                     match stack.get_mut(depth) {
                         Some(slot) => {
                             *slot = (far, far_dist, far_offsets);
