@@ -131,17 +131,26 @@ impl VoxelKeyer {
         Ok(Some(Self { inv_voxel, origin }))
     }
 
-    /// Packed key of a finite point (`None` for non-finite points).
+    /// Keys on a grid whose middle voxel holds the origin: no pass over the points, and valid
+    /// while every point lies within 2^20 voxels of the origin (see [`Self::key`]).
+    fn centred(voxel_m: f32) -> Self {
+        Self { inv_voxel: 1.0 / voxel_m, origin: [-(MAX_VOXELS_PER_AXIS / 2); 3] }
+    }
+
+    /// Packed key of a finite point (`None` for non-finite points), and whether the point was
+    /// inside the grid (outside, its coordinates are clamped and the key is not its own).
     #[inline]
-    pub(crate) fn key(&self, p: &Point3<f32>) -> Option<u64> {
+    pub(crate) fn key(&self, p: &Point3<f32>) -> (Option<u64>, bool) {
         if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()) {
-            return None;
+            return (None, true);
         }
-        let c = |v: f32, o: i64| -> u64 {
+        let c = |v: f32, o: i64| -> (u64, bool) {
             let i = floor_i64(v * self.inv_voxel) - o;
-            i.clamp(0, MAX_VOXELS_PER_AXIS - 1) as u64
+            (i.clamp(0, MAX_VOXELS_PER_AXIS - 1) as u64, (0..MAX_VOXELS_PER_AXIS).contains(&i))
         };
-        Some(c(p.x, self.origin[0]) << 42 | c(p.y, self.origin[1]) << 21 | c(p.z, self.origin[2]))
+        let ((x, in_x), (y, in_y), (z, in_z)) =
+            (c(p.x, self.origin[0]), c(p.y, self.origin[1]), c(p.z, self.origin[2]));
+        (Some(x << 42 | y << 21 | z), in_x && in_y && in_z)
     }
 }
 
@@ -155,9 +164,9 @@ fn floor_i64(x: f32) -> i64 {
 /// For each point, the id (0-based, in order of first appearance) of its voxel; `u32::MAX` for
 /// non-finite points. Also returns the number of occupied voxels.
 pub(crate) fn voxel_ids(positions: &[Point3<f32>], voxel_m: f32) -> Result<(Vec<u32>, usize)> {
-    let Some(keyer) = VoxelKeyer::new(positions, voxel_m)? else {
-        return Ok((vec![u32::MAX; positions.len()], 0));
-    };
+    if !(voxel_m.is_finite() && voxel_m > 0.0) {
+        return Err(Error::invalid(format!("voxel size must be a positive number of metres, got {voxel_m}")));
+    }
     // A table sized for the worst case (one voxel per point) would not fit in cache; start
     // smaller and grow. The table stays with the thread for the next call (a frame pipeline
     // downsamples similar clouds over and over): no allocation, page faults or regrowth then.
@@ -169,7 +178,18 @@ pub(crate) fn voxel_ids(positions: &[Point3<f32>], voxel_m: f32) -> Result<(Vec<
         let mut kept = cell.borrow_mut();
         let table = kept.get_or_insert_with(|| VoxelTable::with_capacity(positions.len() / 8));
         table.clear(positions.len() / 8);
-        let ids = assign_ids(positions, &keyer, table);
+        // First on a grid around the origin (no bounding-box pass); a cloud reaching beyond
+        // it is keyed again from its bounding box.
+        let ids = match assign_ids(positions, &VoxelKeyer::centred(voxel_m), table) {
+            Some(ids) => ids,
+            None => match VoxelKeyer::new(positions, voxel_m)? {
+                None => (vec![u32::MAX; positions.len()], 0),
+                Some(keyer) => {
+                    table.clear(positions.len() / 8);
+                    assign_ids(positions, &keyer, table).unwrap_or_else(|| (vec![u32::MAX; positions.len()], 0))
+                }
+            },
+        };
         if table.slots.len() > MAX_KEPT_SLOTS {
             *kept = None;
         }
@@ -177,14 +197,18 @@ pub(crate) fn voxel_ids(positions: &[Point3<f32>], voxel_m: f32) -> Result<(Vec<
     })
 }
 
-/// The voxel id of every point (see [`voxel_ids`]) through an empty `table`.
-fn assign_ids(positions: &[Point3<f32>], keyer: &VoxelKeyer, table: &mut VoxelTable) -> (Vec<u32>, usize) {
+/// The voxel id of every point (see [`voxel_ids`]) through an empty `table`, or `None` when
+/// a point lies outside the keyer's grid.
+fn assign_ids(positions: &[Point3<f32>], keyer: &VoxelKeyer, table: &mut VoxelTable) -> Option<(Vec<u32>, usize)> {
     let mut next = 0u32;
     let (mut last_key, mut last_id) = (EMPTY, u32::MAX);
+    let mut inside = true;
     let ids = positions
         .iter()
         .map(|p| {
-            let Some(key) = keyer.key(p) else { return u32::MAX };
+            let (key, in_grid) = keyer.key(p);
+            inside &= in_grid;
+            let Some(key) = key else { return u32::MAX };
             if key != last_key {
                 let (id, inserted) = table.get_or_insert(key, next);
                 next += u32::from(inserted);
@@ -193,7 +217,7 @@ fn assign_ids(positions: &[Point3<f32>], keyer: &VoxelKeyer, table: &mut VoxelTa
             last_id
         })
         .collect();
-    (ids, next as usize)
+    inside.then_some((ids, next as usize))
 }
 
 /// Downsamples `cloud` to one point per occupied cube of edge `voxel_m` metres.
@@ -346,6 +370,27 @@ mod tests {
                 let mean = members.iter().map(|&i| f64::from(cloud.colors.as_ref().unwrap()[i][ch])).sum::<f64>() / n;
                 assert!((f64::from(got) - mean).abs() <= 0.5 + 1e-9, "channel {ch}: {got} vs {mean}");
             }
+        }
+    }
+
+    #[test]
+    fn a_cloud_far_from_the_origin_is_keyed_from_its_bounding_box() {
+        // 1.1e6 voxels from the origin: beyond the origin-centred grid, so the bounding-box
+        // keying takes over; the voxels are still the floor-division cells. (A power-of-two
+        // voxel keeps the f32 products exact, so the f64 reference agrees at every boundary.)
+        let mut cloud = random_cloud(5_000, 4);
+        for p in &mut cloud.positions {
+            p.x += 70_000.0;
+        }
+        let voxel = 0.0625;
+        let out = voxel_downsample(&cloud, voxel, VoxelMode::First).unwrap();
+        let truth = reference(&cloud, voxel);
+        assert_eq!(out.len(), truth.len());
+        let firsts: std::collections::BTreeSet<usize> = truth.values().map(|m| m[0]).collect();
+        let (ids, voxels) = voxel_ids(&cloud.positions, voxel).unwrap();
+        assert_eq!(voxels, truth.len());
+        for (i, &id) in ids.iter().enumerate() {
+            assert_eq!(firsts.contains(&i), ids[..i].iter().all(|&e| e != id), "point {i}");
         }
     }
 
