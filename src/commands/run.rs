@@ -7,7 +7,7 @@ use std::time::Instant;
 use anyhow::Context;
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
 use serde_json::json;
-use slam_camera::{Pose, Trajectory};
+use slam_camera::{Pose, Prefetched, StereoSource, Trajectory};
 use slam_icp::Method;
 use slam_map::metrics::{EvalSettings, evaluate};
 use slam_map::occupancy::{CellState, OccupancyGrid, OccupancySettings};
@@ -15,7 +15,6 @@ use slam_map::odometry::{FrameReport, OdometrySettings, StereoOdometry};
 use slam_map::voxel_map::ExportFilter;
 
 use super::input::{InputArgs, open_source};
-use slam_camera::StereoSource;
 
 /// Arguments of `slam-rs run`.
 #[derive(Debug, clap::Args)]
@@ -92,12 +91,9 @@ fn write_trajectories(dir: &Path, traj: &Trajectory) -> anyhow::Result<()> {
 }
 
 /// Runs `slam-rs run`.
-/// Frames decoded ahead of the odometry (file decoding overlaps processing).
-const FRAMES_READ_AHEAD: usize = 2;
-
 pub fn run(args: RunArgs) -> anyhow::Result<()> {
     // Frames are read and decoded on a thread of their own, ahead of the odometry.
-    let mut source = slam_camera::Prefetched::new(open_source(&args.input, &args.input_args)?, FRAMES_READ_AHEAD);
+    let mut source = Prefetched::new(open_source(&args.input, &args.input_args)?, Prefetched::DEFAULT_DEPTH)?;
     let rig = *source.rig();
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let ground_truth: Option<Vec<Pose>> = match &args.gt {

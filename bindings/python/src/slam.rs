@@ -240,9 +240,6 @@ struct RunOutput {
     odometry: StereoOdometry,
 }
 
-/// Frames decoded ahead of the odometry by `run` (file decoding overlaps processing).
-const FRAMES_READ_AHEAD: usize = 2;
-
 fn run_source(
     source: &mut dyn StereoSource,
     settings: OdometrySettings,
@@ -350,8 +347,8 @@ pub fn run<'py>(
     disparity_offset: f64,
     depth_taper: f32,
 ) -> PyResult<Bound<'py, PyDict>> {
-    // Frames are read and decoded on a thread of their own, one frame ahead of the odometry.
-    let mut source = slam_camera::Prefetched::new(open_input(input)?, FRAMES_READ_AHEAD);
+    // Frames are read and decoded on a thread of their own, ahead of the odometry.
+    let mut source = slam_camera::Prefetched::new(open_input(input)?, slam_camera::Prefetched::DEFAULT_DEPTH).py()?;
     let defaults = OdometrySettings::default();
     let s = settings(
         source.rig(),

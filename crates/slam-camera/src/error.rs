@@ -78,6 +78,15 @@ pub enum Error {
         /// What is wrong and what to do about it.
         message: String,
     },
+    /// The background reader of a [`crate::Prefetched`] source could not be started.
+    #[error("{source_description}: cannot start the frame reader thread: {source}")]
+    ReaderThread {
+        /// The source that was to be read ahead.
+        source_description: String,
+        /// Why the thread could not be spawned.
+        #[source]
+        source: std::io::Error,
+    },
 }
 
 impl Error {

@@ -5,7 +5,7 @@ use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 
 use crate::Pose;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::frame::StereoFrame;
 use crate::rig::StereoRig;
 use crate::source::StereoSource;
@@ -27,16 +27,25 @@ pub struct Prefetched {
 }
 
 impl Prefetched {
+    /// Frames read ahead by `slam-rs run` and Python `run`: enough to hide one frame's
+    /// decoding behind the processing of the one before.
+    pub const DEFAULT_DEPTH: usize = 2;
+
     /// Starts reading `source` ahead by up to `depth` frames (at least one).
-    pub fn new(source: Box<dyn StereoSource>, depth: usize) -> Self {
+    ///
+    /// Fails with [`Error::ReaderThread`] when the reader thread cannot be spawned.
+    pub fn new(source: Box<dyn StereoSource>, depth: usize) -> Result<Self> {
         let rig = *source.rig();
         let frame_count = source.frame_count();
         let ground_truth = source.ground_truth().map(<[Pose]>::to_vec);
-        let description = format!("{} (read ahead by {} frames)", source.describe(), depth.max(1));
+        let described = source.describe();
+        let description = format!("{described} (read ahead by {} frames)", depth.max(1));
         let (sender, frames) = sync_channel(depth.max(1));
-        let reader =
-            std::thread::Builder::new().name("frame-reader".into()).spawn(move || read_into(source, &sender)).ok();
-        Self { rig, frame_count, ground_truth, description, frames: Some(frames), reader }
+        let reader = std::thread::Builder::new()
+            .name("frame-reader".into())
+            .spawn(move || read_into(source, &sender))
+            .map_err(|source| Error::ReaderThread { source_description: described, source })?;
+        Ok(Self { rig, frame_count, ground_truth, description, frames: Some(frames), reader: Some(reader) })
     }
 }
 

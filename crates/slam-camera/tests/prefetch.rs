@@ -23,7 +23,7 @@ fn prefetched_folder_gives_the_same_frames_and_errors_in_order() {
     std::fs::write(dir.path().join("rig.toml"), rig.to_toml_string()).unwrap();
     let direct: Vec<_> = open_folder(dir.path(), None).unwrap().collect();
     for depth in [1, 2, 8] {
-        let source = Prefetched::new(Box::new(open_folder(dir.path(), None).unwrap()), depth);
+        let source = Prefetched::new(Box::new(open_folder(dir.path(), None).unwrap()), depth).unwrap();
         assert_eq!(source.rig(), &rig);
         assert_eq!(source.frame_count(), Some(6));
         let ahead: Vec<_> = source.collect();
@@ -47,7 +47,7 @@ fn dropping_a_prefetched_source_early_stops_its_reader() {
     let dir = require_data!("kitti/straight_51");
     let kitti = open_kitti(&dir).unwrap();
     let truth = kitti.ground_truth().map(<[_]>::to_vec);
-    let mut source = Prefetched::new(Box::new(kitti), 2);
+    let mut source = Prefetched::new(Box::new(kitti), Prefetched::DEFAULT_DEPTH).unwrap();
     assert_eq!(source.ground_truth().map(<[_]>::to_vec), truth);
     let first = source.next().unwrap().unwrap();
     assert_eq!(first.index, 0);
