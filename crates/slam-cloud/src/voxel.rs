@@ -108,9 +108,7 @@ pub(crate) struct VoxelKeyer {
 impl VoxelKeyer {
     /// Sets up keys for `positions` with voxel edge `voxel_m`; checks the grid fits 21 bits per axis.
     pub(crate) fn new(positions: &[Point3<f32>], voxel_m: f32) -> Result<Option<Self>> {
-        if !(voxel_m.is_finite() && voxel_m > 0.0) {
-            return Err(Error::invalid(format!("voxel size must be a positive number of metres, got {voxel_m}")));
-        }
+        check_voxel(voxel_m)?;
         let Some(bbox) = crate::aabb::Aabb::from_points(positions) else {
             return Ok(None);
         };
@@ -154,6 +152,15 @@ impl VoxelKeyer {
     }
 }
 
+/// Rejects a voxel edge that is not a positive number of metres.
+fn check_voxel(voxel_m: f32) -> Result<()> {
+    if voxel_m.is_finite() && voxel_m > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::invalid(format!("voxel size must be a positive number of metres, got {voxel_m}")))
+    }
+}
+
 /// `x.floor() as i64` without the libm call (`floor` is not an instruction before SSE4.1).
 #[inline]
 fn floor_i64(x: f32) -> i64 {
@@ -164,9 +171,7 @@ fn floor_i64(x: f32) -> i64 {
 /// For each point, the id (0-based, in order of first appearance) of its voxel; `u32::MAX` for
 /// non-finite points. Also returns the number of occupied voxels.
 pub(crate) fn voxel_ids(positions: &[Point3<f32>], voxel_m: f32) -> Result<(Vec<u32>, usize)> {
-    if !(voxel_m.is_finite() && voxel_m > 0.0) {
-        return Err(Error::invalid(format!("voxel size must be a positive number of metres, got {voxel_m}")));
-    }
+    check_voxel(voxel_m)?;
     // A table sized for the worst case (one voxel per point) would not fit in cache; start
     // smaller and grow. The table stays with the thread for the next call (a frame pipeline
     // downsamples similar clouds over and over): no allocation, page faults or regrowth then.
