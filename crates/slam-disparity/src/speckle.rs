@@ -1,11 +1,104 @@
 //! Speckle removal: small connected regions of similar disparity are invalidated.
+//!
+//! Regions are found on runs rather than pixels: each row is cut into runs of valid pixels whose
+//! horizontal neighbours differ by at most the tolerance, runs of adjacent rows that touch through
+//! a similar vertical pair are joined in a union-find, and the runs of small regions are cleared.
+//! That is the same 4-connected regions a flood fill finds, in one pass over the image whose
+//! union-find work is per run, not per pixel.
+
+/// One horizontal run of connected valid pixels: columns `x0..x1` of row `y`.
+#[derive(Debug, Clone, Copy)]
+struct Run {
+    y: u32,
+    x0: u32,
+    x1: u32,
+}
 
 /// Reusable buffers of [`filter_speckles`].
 #[derive(Debug, Default, Clone)]
 pub struct SpeckleScratch {
-    visited: Vec<bool>,
-    stack: Vec<u32>,
-    region: Vec<u32>,
+    runs: Vec<Run>,
+    /// Union-find parent of every run (a root is its own parent; roots are the lowest index).
+    parent: Vec<u32>,
+    /// Pixel count of every root's region.
+    size: Vec<u32>,
+}
+
+/// Root of run `i`, halving the path on the way.
+fn find(parent: &mut [u32], mut i: u32) -> u32 {
+    loop {
+        let p = parent[i as usize];
+        if p == i {
+            return i;
+        }
+        let gp = parent[p as usize];
+        parent[i as usize] = gp;
+        i = gp;
+    }
+}
+
+/// Joins the regions of runs `a` and `b` under the lower root.
+fn union(parent: &mut [u32], a: u32, b: u32) {
+    let (ra, rb) = (find(parent, a), find(parent, b));
+    if ra != rb {
+        let (lo, hi) = if ra < rb { (ra, rb) } else { (rb, ra) };
+        parent[hi as usize] = lo;
+    }
+}
+
+/// Appends the runs of one row to `runs`.
+fn row_runs(row: &[f32], y: u32, max_diff_px: f32, runs: &mut Vec<Run>) {
+    let mut x = 0;
+    while x < row.len() {
+        if !row[x].is_finite() {
+            x += 1;
+            continue;
+        }
+        let x0 = x;
+        let mut prev = row[x];
+        x += 1;
+        while let Some(&d) = row.get(x) {
+            if !(d.is_finite() && (d - prev).abs() <= max_diff_px) {
+                break;
+            }
+            prev = d;
+            x += 1;
+        }
+        runs.push(Run { y, x0: x0 as u32, x1: x as u32 });
+    }
+}
+
+/// Joins every run of `below` (row y) with the runs of `above` (row y - 1) it touches through a
+/// column whose two disparities differ by at most `max_diff_px`. Run indices start at `first_*`.
+#[allow(clippy::too_many_arguments)]
+fn join_rows(
+    above: &[Run],
+    first_above: usize,
+    below: &[Run],
+    first_below: usize,
+    row_above: &[f32],
+    row_below: &[f32],
+    max_diff_px: f32,
+    parent: &mut [u32],
+) {
+    let (mut a, mut b) = (0, 0);
+    while let (Some(ra), Some(rb)) = (above.get(a), below.get(b)) {
+        let (lo, hi) = (ra.x0.max(rb.x0) as usize, ra.x1.min(rb.x1) as usize);
+        if lo < hi {
+            let (Some(up), Some(down)) = (row_above.get(lo..hi), row_below.get(lo..hi)) else {
+                return;
+            };
+            if up.iter().zip(down).any(|(&u, &d)| (u - d).abs() <= max_diff_px) {
+                union(parent, (first_above + a) as u32, (first_below + b) as u32);
+            }
+        }
+        // The run that ends first cannot touch anything further right.
+        if ra.x1 <= rb.x1 {
+            a += 1;
+        } else {
+            b += 1;
+        }
+    }
 }
 
 /// Invalidates (sets to NaN) every 4-connected region of at most `max_size` pixels, where neighbours belong
@@ -19,47 +112,37 @@ pub fn filter_speckles(
     scratch: &mut SpeckleScratch,
 ) {
     let n = width * height;
-    if max_size == 0 || disparity_px.len() < n {
+    if max_size == 0 || width == 0 || disparity_px.len() < n || n > u32::MAX as usize {
         return;
     }
-    scratch.visited.clear();
-    scratch.visited.resize(n, false);
-    for seed in 0..n {
-        if scratch.visited[seed] || !disparity_px[seed].is_finite() {
-            continue;
+    let SpeckleScratch { runs, parent, size } = scratch;
+    runs.clear();
+    parent.clear();
+    let mut prev_rows = 0..0;
+    for (y, row) in disparity_px.chunks_exact(width).take(height).enumerate() {
+        let first = runs.len();
+        row_runs(row, y as u32, max_diff_px, runs);
+        parent.extend(first as u32..runs.len() as u32);
+        if y > 0 {
+            let above_row = disparity_px.get((y - 1) * width..y * width).unwrap_or(&[]);
+            let (done, current) = runs.split_at(first);
+            let above = done.get(prev_rows.clone()).unwrap_or(&[]);
+            join_rows(above, prev_rows.start, current, first, above_row, row, max_diff_px, parent);
         }
-        scratch.visited[seed] = true;
-        scratch.stack.clear();
-        scratch.region.clear();
-        scratch.stack.push(seed as u32);
-        while let Some(p) = scratch.stack.pop() {
-            let p = p as usize;
-            scratch.region.push(p as u32);
-            let d = disparity_px[p];
-            let (x, y) = (p % width, p / width);
-            let mut visit = |q: usize| {
-                let dq = disparity_px[q];
-                if !scratch.visited[q] && dq.is_finite() && (dq - d).abs() <= max_diff_px {
-                    scratch.visited[q] = true;
-                    scratch.stack.push(q as u32);
-                }
-            };
-            if x > 0 {
-                visit(p - 1);
-            }
-            if x + 1 < width {
-                visit(p + 1);
-            }
-            if y > 0 {
-                visit(p - width);
-            }
-            if y + 1 < height {
-                visit(p + width);
-            }
-        }
-        if scratch.region.len() <= max_size as usize {
-            for &p in &scratch.region {
-                disparity_px[p as usize] = f32::NAN;
+        prev_rows = first..runs.len();
+    }
+    size.clear();
+    size.resize(runs.len(), 0);
+    for (i, run) in runs.iter().enumerate() {
+        let root = find(parent, i as u32) as usize;
+        size[root] = size[root].saturating_add(run.x1 - run.x0);
+    }
+    for (i, run) in runs.iter().enumerate() {
+        let root = find(parent, i as u32) as usize;
+        if size[root] <= max_size {
+            let o = run.y as usize * width;
+            if let Some(px) = disparity_px.get_mut(o + run.x0 as usize..o + run.x1 as usize) {
+                px.fill(f32::NAN);
             }
         }
     }
@@ -68,6 +151,47 @@ pub fn filter_speckles(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The flood fill the run-based filter replaces: the definition, pixel by pixel.
+    fn flood_fill_reference(d: &mut [f32], width: usize, height: usize, max_size: u32, max_diff_px: f32) {
+        let n = width * height;
+        let mut visited = vec![false; n];
+        for seed in 0..n {
+            if visited[seed] || !d[seed].is_finite() {
+                continue;
+            }
+            visited[seed] = true;
+            let (mut stack, mut region) = (vec![seed], Vec::new());
+            while let Some(p) = stack.pop() {
+                region.push(p);
+                let (x, y) = (p % width, p / width);
+                let mut neighbours = Vec::new();
+                if x > 0 {
+                    neighbours.push(p - 1);
+                }
+                if x + 1 < width {
+                    neighbours.push(p + 1);
+                }
+                if y > 0 {
+                    neighbours.push(p - width);
+                }
+                if y + 1 < height {
+                    neighbours.push(p + width);
+                }
+                for q in neighbours {
+                    if !visited[q] && d[q].is_finite() && (d[q] - d[p]).abs() <= max_diff_px {
+                        visited[q] = true;
+                        stack.push(q);
+                    }
+                }
+            }
+            if region.len() <= max_size as usize {
+                for p in region {
+                    d[p] = f32::NAN;
+                }
+            }
+        }
+    }
 
     #[test]
     fn small_islands_go_large_regions_stay() {
@@ -85,5 +209,40 @@ mod tests {
         d2[7] = 2.5;
         filter_speckles(&mut d2, 6, 4, 2, 1.0, &mut s);
         assert!(d2.iter().all(|v| v.is_finite()));
+    }
+
+    #[test]
+    fn runs_find_the_regions_a_flood_fill_finds() {
+        // Random disparities on few levels with holes: regions of every shape, including ones that
+        // join only through a later row (a U) and chains whose ends differ by more than the tolerance.
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let mut s = SpeckleScratch::default();
+        let (mut removed, mut kept) = (0, 0);
+        for (w, h) in [(1, 1), (1, 9), (9, 1), (37, 23), (64, 64), (150, 20), (200, 3), (129, 7)] {
+            for (levels, holes, tol, max_size) in
+                [(3, 4, 0.0, 3), (6, 5, 1.0, 12), (40, 10, 2.5, 30), (2, 3, 1.0, 1000)]
+            {
+                let d: Vec<f32> = (0..w * h)
+                    .map(|_| {
+                        let r = next();
+                        if r % holes == 0 { f32::NAN } else { ((r >> 8) % levels) as f32 * 0.75 }
+                    })
+                    .collect();
+                let (mut got, mut want) = (d.clone(), d.clone());
+                filter_speckles(&mut got, w, h, max_size, tol, &mut s);
+                removed += d.iter().zip(&got).filter(|(a, b)| a.is_finite() && b.is_nan()).count();
+                kept += got.iter().filter(|v| v.is_finite()).count();
+                flood_fill_reference(&mut want, w, h, max_size, tol);
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&got), bits(&want), "{w}x{h} levels {levels} tol {tol} max {max_size}");
+            }
+        }
+        assert!(removed > 500 && kept > 500, "the cases must both remove and keep regions: {removed} / {kept}");
     }
 }
