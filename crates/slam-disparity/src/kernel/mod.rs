@@ -129,6 +129,18 @@ impl RowShape {
     }
 }
 
+impl RowShape {
+    /// Whether a winner of cost `best` is unique when the cheapest lane further than 1 from it costs
+    /// `runner_up` (`u32::MAX` when there is none): what [`RowShape::uniqueness_threshold`] decides,
+    /// as one comparison, `runner_up * (100 - ratio) >= best * 100`.
+    #[inline(always)]
+    pub fn is_unique(&self, best: u32, runner_up: u32) -> bool {
+        self.uniqueness_ratio == 0
+            || runner_up == u32::MAX
+            || u64::from(runner_up) * u64::from(100 - self.uniqueness_ratio) >= u64::from(best) * 100
+    }
+}
+
 /// Largest cost any `u16` path may produce: 0xFFFF is reserved for padding lanes.
 pub const U16_MAX_COST: u32 = 0xFFFE;
 
@@ -211,8 +223,9 @@ pub fn row_wta(
         return;
     }
     let simd_ok = max_cost <= U16_MAX_COST;
+    // The window sums (beyond the register paths) and the near-lane window (see `x86::near_window`).
     sums16.clear();
-    sums16.resize(shape.dp, 0);
+    sums16.resize(3 * shape.dp, 0);
     match path {
         #[cfg(target_arch = "x86_64")]
         SimdPath::Avx2 if simd_ok && path.is_available() => {
@@ -270,6 +283,26 @@ mod tests {
         }
         assert_eq!(uniqueness_threshold(0, 15), None);
         assert_eq!(uniqueness_threshold(10, 0), None);
+    }
+
+    #[test]
+    fn one_comparison_uniqueness_is_the_threshold_test() {
+        for ratio in [0u32, 1, 5, 15, 50, 99] {
+            let shape = RowShape::new(64, 4, ratio);
+            for best in [0u32, 1, 2, 7, 100, 1000, 5022, 65_534, 245_055] {
+                for runner_up in (best..best + 300).chain([best * 2, 65_534, 245_055, u32::MAX]) {
+                    let want = match uniqueness_threshold(best, ratio) {
+                        None => true,
+                        Some(t) => runner_up == u32::MAX || runner_up > t,
+                    };
+                    assert_eq!(
+                        shape.is_unique(best, runner_up),
+                        want,
+                        "ratio {ratio} best {best} runner-up {runner_up}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]

@@ -105,26 +105,32 @@ fn pad_mask(shape: RowShape) -> [u16; LANES] {
     m
 }
 
-/// The `movemask_epi8` bits (2 per 16-bit lane) of lanes `k - 1 ..= k + 1` within the 16 lanes from `base`.
+/// Lane masks of 64 lanes at 2 bits per lane (the `movemask_epi8` layout over 16-bit lanes): lane
+/// `j` of vector `v` (of `LANES_PER` lanes) lands at bits `2 (v * LANES_PER + j)`.
 #[inline(always)]
-fn near_bits(base: usize, k: usize) -> u32 {
-    // Bits [s, s + 6) with s = 2 (k - 1 - base), clipped to [0, 32); computed without branches.
-    let t = 2 * (k as i64 - base as i64) + 4; // = s + 6
-    let inside = (0..=38).contains(&t);
-    let m = (0x3Fu64 << t.clamp(0, 38)) >> 6;
-    if inside { m as u32 } else { 0 }
+fn chunk_mask<const LANES_PER: usize>(first: usize, count: usize, mut word: impl FnMut(usize) -> u32) -> u128 {
+    let mut bits = 0u128;
+    for v in 0..count {
+        bits |= u128::from(word(first + v)) << (2 * LANES_PER * v);
+    }
+    bits
 }
 
-/// Clears, in a `movemask_epi8` of 16-bit lanes starting at lane `base`, the bits of lanes `k - 1 ..= k + 1`.
+/// The first lane (of `vectors` vectors of `LANES_PER` lanes) whose `movemask_epi8` bit is set, 0 if none;
+/// branch-free within each 64-lane chunk, so the winner's position does not cost mispredictions.
 #[inline(always)]
-fn clear_near_lanes(bits: u32, base: usize, lanes: usize, k: usize) -> u32 {
-    let mut out = bits;
-    for j in k.saturating_sub(1)..=k + 1 {
-        if j >= base && j < base + lanes {
-            out &= !(3u32 << (2 * (j - base)));
+fn first_lane<const LANES_PER: usize>(vectors: usize, mut word: impl FnMut(usize) -> u32) -> usize {
+    let per_chunk = 64 / LANES_PER;
+    let mut first = 0;
+    while first < vectors {
+        let count = per_chunk.min(vectors - first);
+        let bits = chunk_mask::<LANES_PER>(first, count, &mut word);
+        if bits != 0 {
+            return first * LANES_PER + (bits.trailing_zeros() / 2) as usize;
         }
+        first += count;
     }
-    out
+    0
 }
 
 /// Where a row's window sums live while the window slides: an array of vectors (which the
@@ -197,43 +203,54 @@ pub unsafe fn row_wta_avx2(shape: RowShape, colsum: &[u16], sums: &mut [u16], ou
     // Up to 256 disparities the window sums are a fixed array the compiler keeps in registers
     // (spilling some beyond 8 groups, which still beats reloading them all); beyond, `sums`.
     let zero = _mm256_setzero_si256();
+    let Some((lanes, near)) = split_scratch(shape, sums) else { return };
     // SAFETY: the caller's contract is passed on unchanged.
     unsafe {
         match shape.dp / LANES {
-            1 => row_wta_avx2_with(shape, colsum, [zero; 1], out, eval),
-            2 => row_wta_avx2_with(shape, colsum, [zero; 2], out, eval),
-            3 => row_wta_avx2_with(shape, colsum, [zero; 3], out, eval),
-            4 => row_wta_avx2_with(shape, colsum, [zero; 4], out, eval),
-            5 => row_wta_avx2_with(shape, colsum, [zero; 5], out, eval),
-            6 => row_wta_avx2_with(shape, colsum, [zero; 6], out, eval),
-            7 => row_wta_avx2_with(shape, colsum, [zero; 7], out, eval),
-            8 => row_wta_avx2_with(shape, colsum, [zero; 8], out, eval),
-            9 => row_wta_avx2_with(shape, colsum, [zero; 9], out, eval),
-            10 => row_wta_avx2_with(shape, colsum, [zero; 10], out, eval),
-            11 => row_wta_avx2_with(shape, colsum, [zero; 11], out, eval),
-            12 => row_wta_avx2_with(shape, colsum, [zero; 12], out, eval),
-            13 => row_wta_avx2_with(shape, colsum, [zero; 13], out, eval),
-            14 => row_wta_avx2_with(shape, colsum, [zero; 14], out, eval),
-            15 => row_wta_avx2_with(shape, colsum, [zero; 15], out, eval),
-            16 => row_wta_avx2_with(shape, colsum, [zero; 16], out, eval),
-            _ => {
-                if let Some(lanes) = sums.get_mut(..shape.dp) {
-                    row_wta_avx2_with(shape, colsum, InMemory(lanes), out, eval)
-                }
-            }
+            1 => row_wta_avx2_with(shape, colsum, [zero; 1], near, out, eval),
+            2 => row_wta_avx2_with(shape, colsum, [zero; 2], near, out, eval),
+            3 => row_wta_avx2_with(shape, colsum, [zero; 3], near, out, eval),
+            4 => row_wta_avx2_with(shape, colsum, [zero; 4], near, out, eval),
+            5 => row_wta_avx2_with(shape, colsum, [zero; 5], near, out, eval),
+            6 => row_wta_avx2_with(shape, colsum, [zero; 6], near, out, eval),
+            7 => row_wta_avx2_with(shape, colsum, [zero; 7], near, out, eval),
+            8 => row_wta_avx2_with(shape, colsum, [zero; 8], near, out, eval),
+            9 => row_wta_avx2_with(shape, colsum, [zero; 9], near, out, eval),
+            10 => row_wta_avx2_with(shape, colsum, [zero; 10], near, out, eval),
+            11 => row_wta_avx2_with(shape, colsum, [zero; 11], near, out, eval),
+            12 => row_wta_avx2_with(shape, colsum, [zero; 12], near, out, eval),
+            13 => row_wta_avx2_with(shape, colsum, [zero; 13], near, out, eval),
+            14 => row_wta_avx2_with(shape, colsum, [zero; 14], near, out, eval),
+            15 => row_wta_avx2_with(shape, colsum, [zero; 15], near, out, eval),
+            16 => row_wta_avx2_with(shape, colsum, [zero; 16], near, out, eval),
+            _ => row_wta_avx2_with(shape, colsum, InMemory(lanes), near, out, eval),
         }
     }
 }
 
-/// [`row_wta_avx2`] with the window sums in `acc` (`shape.dp / 16` vectors).
+/// Splits the `3 dp` scratch lanes into the window sums of the in-memory path and the near-lane
+/// window: `2 dp` lanes, 0xFFFF at `dp - 1 ..= dp + 1` and 0 elsewhere, so that the `dp` lanes from
+/// `dp - k` are 0xFFFF exactly at lanes `k - 1 ..= k + 1` (OR-ing them in hides the winner and its
+/// neighbours from the uniqueness minimum with one load per vector).
+fn split_scratch(shape: RowShape, sums: &mut [u16]) -> Option<(&mut [u16], &[u16])> {
+    let dp = shape.dp;
+    let (lanes, near) = sums.get_mut(..3 * dp)?.split_at_mut(dp);
+    near.fill(0);
+    near.get_mut(dp - 1..=dp + 1)?.fill(u16::MAX);
+    Some((lanes, near))
+}
+
+/// [`row_wta_avx2`] with the window sums in `acc` (`shape.dp / 16` vectors) and the near-lane
+/// window `near` (see [`split_scratch`]).
 ///
 /// # Safety
-/// As [`row_wta_avx2`], with `acc.count() == shape.dp / 16`.
+/// As [`row_wta_avx2`], with `acc.count() == shape.dp / 16` and `near.len() == 2 * shape.dp`.
 #[target_feature(enable = "avx2")]
 unsafe fn row_wta_avx2_with(
     shape: RowShape,
     colsum: &[u16],
     mut acc: impl WindowSums<__m256i>,
+    near: &[u16],
     out: &mut [WtaResult],
     eval: &[bool],
 ) {
@@ -277,24 +294,19 @@ unsafe fn row_wta_avx2_with(
             }
             let m128 = _mm_min_epu16(_mm256_castsi256_si128(minv), _mm256_extracti128_si256(minv, 1));
             let best = _mm256_set1_epi16(_mm_cvtsi128_si32(_mm_minpos_epu16(m128)) as i16);
-            let mut k = 0;
-            for g in 0..groups {
-                let hits = _mm256_movemask_epi8(_mm256_cmpeq_epi16(masked(g), best)) as u32;
-                if hits != 0 {
-                    k = g * LANES + (hits.trailing_zeros() / 2) as usize;
-                    break;
-                }
-            }
+            let k = first_lane::<LANES>(groups, |g| _mm256_movemask_epi8(_mm256_cmpeq_epi16(masked(g), best)) as u32);
             let mut r = acc.with_lanes(|costs| finish_u16(shape, costs, k));
-            if let Some(t) = shape.uniqueness_threshold(r.cost) {
-                let tv = _mm256_set1_epi16(t.min(0xFFFE) as u16 as i16);
-                let zero = _mm256_setzero_si256();
-                let mut far = 0u32;
+            if shape.uniqueness_ratio > 0 {
+                // The cheapest lane outside k - 1 ..= k + 1 (0xFFFF: none).
+                let hide = near.as_ptr().add(shape.dp - k);
+                let mut far = _mm256_set1_epi16(-1);
                 for g in 0..groups {
-                    let le = _mm256_movemask_epi8(_mm256_cmpeq_epi16(_mm256_subs_epu16(masked(g), tv), zero)) as u32;
-                    far |= le & !near_bits(g * LANES, k);
+                    let h = _mm256_loadu_si256(hide.add(g * LANES) as *const __m256i);
+                    far = _mm256_min_epu16(far, _mm256_or_si256(masked(g), h));
                 }
-                r.unique = far == 0;
+                let f128 = _mm_min_epu16(_mm256_castsi256_si128(far), _mm256_extracti128_si256(far, 1));
+                let runner_up = _mm_cvtsi128_si32(_mm_minpos_epu16(f128)) as u32 & 0xFFFF;
+                r.unique = shape.is_unique(r.cost, if runner_up == 0xFFFF { u32::MAX } else { runner_up });
             }
             *o = r;
         }
@@ -314,31 +326,30 @@ fn min_epu16_sse2(a: __m128i, b: __m128i) -> __m128i {
 pub unsafe fn row_wta_sse2(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut [WtaResult], eval: &[bool]) {
     // Up to 64 disparities (8 vectors of 8 lanes) the window sums stay in registers.
     let zero = _mm_setzero_si128();
+    let Some((lanes, near)) = split_scratch(shape, sums) else { return };
     // SAFETY: the caller's contract is passed on unchanged.
     unsafe {
         match shape.dp / 8 {
-            2 => row_wta_sse2_with(shape, colsum, [zero; 2], out, eval),
-            4 => row_wta_sse2_with(shape, colsum, [zero; 4], out, eval),
-            6 => row_wta_sse2_with(shape, colsum, [zero; 6], out, eval),
-            8 => row_wta_sse2_with(shape, colsum, [zero; 8], out, eval),
-            _ => {
-                if let Some(lanes) = sums.get_mut(..shape.dp) {
-                    row_wta_sse2_with(shape, colsum, InMemory(lanes), out, eval)
-                }
-            }
+            2 => row_wta_sse2_with(shape, colsum, [zero; 2], near, out, eval),
+            4 => row_wta_sse2_with(shape, colsum, [zero; 4], near, out, eval),
+            6 => row_wta_sse2_with(shape, colsum, [zero; 6], near, out, eval),
+            8 => row_wta_sse2_with(shape, colsum, [zero; 8], near, out, eval),
+            _ => row_wta_sse2_with(shape, colsum, InMemory(lanes), near, out, eval),
         }
     }
 }
 
-/// [`row_wta_sse2`] with the window sums in `acc` (`shape.dp / 8` vectors).
+/// [`row_wta_sse2`] with the window sums in `acc` (`shape.dp / 8` vectors) and the near-lane window
+/// `near` (see [`split_scratch`]).
 ///
 /// # Safety
-/// As [`row_wta_sse2`], with `acc.count() == shape.dp / 8`.
+/// As [`row_wta_sse2`], with `acc.count() == shape.dp / 8` and `near.len() == 2 * shape.dp`.
 #[target_feature(enable = "sse2")]
 unsafe fn row_wta_sse2_with(
     shape: RowShape,
     colsum: &[u16],
     mut acc: impl WindowSums<__m128i>,
+    near: &[u16],
     out: &mut [WtaResult],
     eval: &[bool],
 ) {
@@ -392,25 +403,21 @@ unsafe fn row_wta_sse2_with(
             let m = min_epu16_sse2(m, _mm_shuffle_epi32(m, 0b10_11_00_01));
             let m = min_epu16_sse2(m, _mm_shufflelo_epi16(m, 0b10_11_00_01));
             let bv = _mm_set1_epi16(_mm_cvtsi128_si32(m) as i16);
-            let mut k = 0usize;
-            for v in 0..vecs {
-                let bits = _mm_movemask_epi8(_mm_cmpeq_epi16(masked(v), bv)) as u32;
-                if bits != 0 {
-                    k = v * 8 + (bits.trailing_zeros() / 2) as usize;
-                    break;
-                }
-            }
+            let k = first_lane::<8>(vecs, |v| _mm_movemask_epi8(_mm_cmpeq_epi16(masked(v), bv)) as u32);
             let mut r = acc.with_lanes(|costs| finish_u16(shape, costs, k));
-            if let Some(t) = shape.uniqueness_threshold(r.cost) {
-                let tv = _mm_set1_epi16(t.min(0xFFFE) as u16 as i16);
-                let zero = _mm_setzero_si128();
+            if shape.uniqueness_ratio > 0 {
+                // The cheapest lane outside k - 1 ..= k + 1 (0xFFFF: none).
+                let hide = near.as_ptr().add(shape.dp - k);
+                let mut far = _mm_set1_epi16(-1);
                 for v in 0..vecs {
-                    let le = _mm_movemask_epi8(_mm_cmpeq_epi16(_mm_subs_epu16(masked(v), tv), zero)) as u32;
-                    if clear_near_lanes(le, v * 8, 8, k) != 0 {
-                        r.unique = false;
-                        break;
-                    }
+                    let h = _mm_loadu_si128(hide.add(v * 8) as *const __m128i);
+                    far = min_epu16_sse2(far, _mm_or_si128(masked(v), h));
                 }
+                let m = min_epu16_sse2(far, _mm_shuffle_epi32(far, 0b01_00_11_10));
+                let m = min_epu16_sse2(m, _mm_shuffle_epi32(m, 0b10_11_00_01));
+                let m = min_epu16_sse2(m, _mm_shufflelo_epi16(m, 0b10_11_00_01));
+                let runner_up = _mm_cvtsi128_si32(m) as u32 & 0xFFFF;
+                r.unique = shape.is_unique(r.cost, if runner_up == 0xFFFF { u32::MAX } else { runner_up });
             }
             *o = r;
         }
@@ -422,10 +429,28 @@ mod tests {
     use super::*;
 
     #[test]
-    fn near_bits_cover_the_winner_and_its_neighbours() {
-        for k in 0..64usize {
-            for base in (0..64).step_by(16) {
-                assert_eq!(near_bits(base, k), !clear_near_lanes(u32::MAX, base, 16, k), "k {k} base {base}");
+    fn the_first_set_lane_is_found_in_every_chunk() {
+        // 12 vectors of 8 lanes (two chunks of 64 lanes), one set lane at a time, plus a later one.
+        for set in 0..96usize {
+            let word = |v: usize| if v == set / 8 { 3u32 << (2 * (set % 8)) } else { 0 };
+            assert_eq!(first_lane::<8>(12, word), set);
+            let two = |v: usize| word(v) | if v == 11 { 3 << 14 } else { 0 };
+            assert_eq!(first_lane::<8>(12, two), set);
+        }
+        assert_eq!(first_lane::<16>(3, |_| 0), 0);
+    }
+
+    #[test]
+    fn the_near_window_hides_exactly_the_winner_and_its_neighbours() {
+        for d_count in [1usize, 16, 33, 64] {
+            let shape = RowShape::new(d_count, 4, 15);
+            let mut sums = vec![7u16; 3 * shape.dp];
+            let (_, near) = split_scratch(shape, &mut sums).unwrap();
+            for k in 0..shape.dp {
+                let window = &near[shape.dp - k..2 * shape.dp - k];
+                for (j, &v) in window.iter().enumerate() {
+                    assert_eq!(v == u16::MAX, j.abs_diff(k) <= 1, "dp {} k {k} lane {j}", shape.dp);
+                }
             }
         }
     }
