@@ -20,10 +20,14 @@ struct BandScratch {
     sums: Vec<u32>,
     sums16: Vec<u16>,
     wta: Vec<WtaResult>,
-    right_cost: Vec<u32>,
-    right_d: Vec<i32>,
+    /// Per right pixel of the current row: the best validated left winner mapping onto it, as
+    /// `cost << 32 | output index` (`u64::MAX` when none), so that the lowest cost and then the
+    /// leftmost output wins with one `min`.
+    right_key: Vec<u64>,
     /// Which outputs of the row the winner search evaluates (textured and on the output grid).
     eval: Vec<bool>,
+    /// Per output of the row: whether it passed uniqueness and the left-right check.
+    valid: Vec<bool>,
 }
 
 /// Where the valid output lies for one image size.
@@ -160,7 +164,8 @@ impl Matcher {
 
     /// Disparity of the right view from the last frame: each right pixel takes the disparity of the
     /// lowest-cost left winner that passed the texture and uniqueness tests and maps onto it (NaN where
-    /// none does); this is what the left-right check compares with.
+    /// none does); this is what the left-right check compares with, and it is only computed with
+    /// that check on (all NaN otherwise).
     pub fn last_right_disparity(&self) -> DisparityImage {
         DisparityImage { width: self.last_size.0, height: self.last_size.1, data_px: self.right_disparity.clone() }
     }
@@ -382,8 +387,7 @@ impl Band<'_> {
         s.tex_colsum.resize(n, 0);
         s.wta.clear();
         s.wta.resize(g.x_hi - g.x_lo, WtaResult::default());
-        s.right_cost.resize(w, u32::MAX);
-        s.right_d.resize(w, i32::MIN);
+        s.right_key.resize(w, u64::MAX);
         for yy in ys - r..=ys + r {
             self.update_rows(s, yy, None);
         }
@@ -418,14 +422,25 @@ impl Band<'_> {
         if self.texture.is_none() && step == 1 {
             return;
         }
-        let mut tex_sum: u32 = s.tex_colsum.iter().take(m).sum();
-        for i in 0..n {
-            if i > 0 {
-                tex_sum = tex_sum + s.tex_colsum.get(i + m - 1).copied().unwrap_or(0)
-                    - s.tex_colsum.get(i - 1).copied().unwrap_or(0);
+        s.eval.resize(n, true);
+        if self.texture.is_some() {
+            // Window sums slide by the entering and the leaving column.
+            let cols = &s.tex_colsum[..];
+            let mut tex_sum: u32 = cols.iter().take(m).sum();
+            let threshold = p.texture_threshold;
+            if let Some((first, rest)) = s.eval.split_first_mut() {
+                *first = tex_sum >= threshold;
+                let entering = cols.get(m..).unwrap_or(&[]);
+                for ((e, &add), &sub) in rest.iter_mut().zip(entering).zip(cols) {
+                    tex_sum = tex_sum + add - sub;
+                    *e = tex_sum >= threshold;
+                }
             }
-            let textured = self.texture.is_none() || tex_sum >= p.texture_threshold;
-            s.eval.push(textured && (g.x_lo + i).is_multiple_of(step));
+        }
+        if step > 1 {
+            for (i, e) in s.eval.iter_mut().enumerate() {
+                *e &= (g.x_lo + i).is_multiple_of(step);
+            }
         }
     }
 
@@ -440,69 +455,81 @@ impl Band<'_> {
     ) {
         let g = self.geo;
         let p = self.params;
-        // Local slices: the stores below then cannot alias the scratch's own fields.
-        let right_cost = &mut s.right_cost[..];
-        let right_d = &mut s.right_d[..];
-        right_cost.fill(u32::MAX);
-        right_d.fill(i32::MIN);
-        // Output i is pixel x = x_lo + i with disparity d = max_d - k: its right pixel is
-        // x - d = (x_lo - max_d) + i + k.
-        let right_base = g.x_lo as i64 - i64::from(g.max_d);
-        // Pass 1: uniqueness (untextured windows were never evaluated: `unique` is false there);
-        // survivors compete for their right pixel.
-        for (i, res) in wta.iter().enumerate() {
-            let xr = right_base + i as i64 + i64::from(res.k);
-            if let Some(xr) = usize::try_from(xr).ok().filter(|&v| v < right_cost.len()) {
-                // Selects instead of a branch: which winner takes a right pixel is data-dependent.
-                let wins = res.unique && res.cost < right_cost[xr];
-                right_cost[xr] = if wins { res.cost } else { right_cost[xr] };
-                right_d[xr] = if wins { g.max_d - i32::from(res.k) } else { right_d[xr] };
-            }
-        }
-        for (rv, &rd) in r_row.iter_mut().zip(right_d.iter()) {
-            *rv = if rd != i32::MIN { rd as f32 } else { *rv };
-        }
-        // Pass 2: left-right consistency and refinement.
         let n = wta.len();
         let (Some(d_out), Some(c_out)) = (d_row.get_mut(g.x_lo..g.x_lo + n), c_row.get_mut(g.x_lo..g.x_lo + n)) else {
             return;
         };
-        for (i, ((res, d_px), c)) in wta.iter().zip(d_out.iter_mut()).zip(c_out.iter_mut()).enumerate() {
+        for (c, res) in c_out.iter_mut().zip(wta) {
             *c = res.cost;
-            if !res.unique {
-                continue;
-            }
-            let d = g.max_d - i32::from(res.k);
-            if let Some(tol) = p.lr_check_px {
-                let xr = right_base + i as i64 + i64::from(res.k);
-                let rd = usize::try_from(xr).ok().and_then(|v| right_d.get(v)).copied().unwrap_or(i32::MIN);
-                if rd == i32::MIN || (rd - d).abs() as f32 > tol {
-                    continue;
+        }
+        // Output i is pixel x = x_lo + i; lane k is disparity d = max_d - k, so its right pixel is
+        // x - d = right_base + i + k (never negative: x_lo >= radius + max(max_d, 0)).
+        let right_base = (g.x_lo as i64 - i64::from(g.max_d)).max(0) as usize;
+        let right_key = &mut s.right_key[..];
+        if p.lr_check_px.is_some() {
+            // Pass 1: uniqueness survivors compete for their right pixel (untextured windows were
+            // never evaluated: `unique` is false there). Validity changes from pixel to pixel, so
+            // the loops of this function select rather than branch on it.
+            right_key.fill(u64::MAX);
+            for (i, res) in wta.iter().enumerate() {
+                let rejected = u64::from(!res.unique).wrapping_neg();
+                let key = (u64::from(res.cost) << 32) | i as u64 | rejected;
+                if let Some(slot) = right_key.get_mut(right_base + i + usize::from(res.k)) {
+                    *slot = (*slot).min(key);
                 }
             }
-            *d_px = d as f32 + subpixel_offset(p.subpixel, res);
+            // The winner j of right pixel xr has lane xr - right_base - j.
+            for (xr, (rv, &key)) in r_row.iter_mut().zip(right_key.iter()).enumerate() {
+                // In i32 (image widths are far below 2^31), which converts to f32 in one instruction.
+                let lane = xr as i32 - right_base as i32 - key as u32 as i32;
+                let d = (g.max_d - lane) as f32;
+                *rv = if key != u64::MAX { d } else { f32::NAN };
+            }
+        }
+        // Pass 2: left-right consistency and refinement, without branches on the data. A left
+        // winner i and the right winner j of its right pixel differ in disparity by exactly j - i.
+        let valid = &mut s.valid;
+        valid.clear();
+        match p.lr_check_px {
+            Some(tolerance) => valid.extend(wta.iter().enumerate().map(|(i, res)| {
+                let key = right_key.get(right_base + i + usize::from(res.k)).copied().unwrap_or(u64::MAX);
+                let close = (i as i32 - key as u32 as i32).abs() as f32 <= tolerance;
+                res.unique & (key != u64::MAX) & close
+            })),
+            None => valid.extend(wta.iter().map(|res| res.unique)),
+        }
+        // Then arithmetic only, which the compiler vectorises.
+        let max_d = g.max_d;
+        let mode = p.subpixel;
+        for ((res, &ok), d_px) in wta.iter().zip(valid.iter()).zip(d_out.iter_mut()) {
+            let d = (max_d - i32::from(res.k)) as f32 + subpixel_offset(mode, res);
+            *d_px = select_f32(ok, d, f32::NAN);
         }
     }
 }
 
 /// Subpixel offset of the winner from its neighbours' costs, in [-0.5, 0.5] (positive = larger disparity).
 pub(crate) fn subpixel_offset(mode: Subpixel, res: &WtaResult) -> f32 {
-    // Lane k - 1 is disparity + 1, lane k + 1 is disparity - 1.
+    // Lane k - 1 is disparity + 1, lane k + 1 is disparity - 1. Computed for every output and
+    // selected afterwards, so that the row loop has no data-dependent branches.
     let (c_plus, c_minus, c0) = (res.cost_prev_lane, res.cost_next_lane, res.cost);
-    if c_plus == u32::MAX || c_minus == u32::MAX {
-        return 0.0;
-    }
-    let (cp, cm, c) = (c_plus as f32, c_minus as f32, c0 as f32);
-    let delta = match mode {
-        Subpixel::None => 0.0,
-        Subpixel::Parabola => {
-            let den = cm + cp - 2.0 * c;
-            if den > 0.0 { (cm - cp) / (2.0 * den) } else { 0.0 }
-        }
-        Subpixel::Equiangular => {
-            let den = (cm - c).max(cp - c);
-            if den > 0.0 { (cm - cp) / (2.0 * den) } else { 0.0 }
-        }
+    // Through i32, which converts in one instruction: exact for every cost (< 2^24); the
+    // u32::MAX marker turns into -1 but its result is discarded below.
+    let (cp, cm, c) = (c_plus as i32 as f32, c_minus as i32 as f32, c0 as i32 as f32);
+    let (num, den) = match mode {
+        Subpixel::None => return 0.0,
+        Subpixel::Parabola => (cm - cp, cm + cp - 2.0 * c),
+        Subpixel::Equiangular => (cm - cp, (cm - c).max(cp - c)),
     };
-    delta.clamp(-0.5, 0.5)
+    let delta = (num / (2.0 * den)).clamp(-0.5, 0.5);
+    let inside = (c_plus != u32::MAX) & (c_minus != u32::MAX) & (den > 0.0);
+    select_f32(inside, delta, 0.0)
+}
+
+/// `if cond { a } else { b }` as bit operations: the compiler keeps a plain `if` on per-pixel data
+/// as a branch, which mispredicts whenever validity changes from pixel to pixel.
+#[inline(always)]
+fn select_f32(cond: bool, a: f32, b: f32) -> f32 {
+    let mask = u32::from(cond).wrapping_neg();
+    f32::from_bits((a.to_bits() & mask) | (b.to_bits() & !mask))
 }
