@@ -1,5 +1,7 @@
 //! The block matcher: prefilter, banded incremental SAD, winner-take-all, validation, refinement.
 
+use std::ops::Range;
+
 use rayon::prelude::*;
 
 use crate::disparity_image::DisparityImage;
@@ -240,11 +242,9 @@ impl Matcher {
 
         out.width = w as u32;
         out.height = h as u32;
-        out.data_px.clear();
+        // Sized only: the bands write every pixel (see `Band::clear_uncomputed`).
         out.data_px.resize(w * h, f32::NAN);
-        self.cost.clear();
         self.cost.resize(w * h, u32::MAX);
-        self.right_disparity.clear();
         self.right_disparity.resize(w * h, f32::NAN);
         self.last_size = (w as u32, h as u32);
 
@@ -377,6 +377,7 @@ impl Band<'_> {
         let (w, r) = (g.width, g.radius);
         let ys = y0.max(r);
         let ye = y1.min(g.height - r);
+        self.clear_uncomputed(y0, ys..ye, disp, cost, rdisp);
         if ys >= ye {
             return;
         }
@@ -409,6 +410,41 @@ impl Band<'_> {
                 self.finish_row(s, &wta, d_row, c_row, r_row);
             }
             s.wta = wta;
+        }
+    }
+
+    /// Marks every pixel of the band's rows (from `y0`) that the rows `computed` will not write:
+    /// the rows outside them or off the output grid, the columns outside `x_lo..x_hi`, and the
+    /// right view without the left-right check. The outputs are not pre-filled, so each pixel is
+    /// written once.
+    fn clear_uncomputed(
+        &self,
+        y0: usize,
+        computed: Range<usize>,
+        disp: &mut [f32],
+        cost: &mut [u32],
+        rdisp: &mut [f32],
+    ) {
+        let g = self.geo;
+        let step = self.params.output_step.max(1) as usize;
+        let right_written = self.params.lr_check_px.is_some();
+        let rows = disp.chunks_mut(g.width).zip(cost.chunks_mut(g.width)).zip(rdisp.chunks_mut(g.width));
+        for (y, ((d, c), rd)) in (y0..).zip(rows) {
+            if computed.contains(&y) && y.is_multiple_of(step) {
+                for part in [0..g.x_lo, g.x_hi..g.width] {
+                    if let (Some(d), Some(c)) = (d.get_mut(part.clone()), c.get_mut(part)) {
+                        d.fill(f32::NAN);
+                        c.fill(u32::MAX);
+                    }
+                }
+                if !right_written {
+                    rd.fill(f32::NAN);
+                }
+            } else {
+                d.fill(f32::NAN);
+                c.fill(u32::MAX);
+                rd.fill(f32::NAN);
+            }
         }
     }
 
@@ -498,7 +534,7 @@ impl Band<'_> {
             })),
             None => valid.extend(wta.iter().map(|res| res.unique)),
         }
-        // Then arithmetic only, which the compiler vectorises.
+        // Then the refinement, selected rather than branched on validity.
         let max_d = g.max_d;
         let mode = p.subpixel;
         for ((res, &ok), d_px) in wta.iter().zip(valid.iter()).zip(d_out.iter_mut()) {

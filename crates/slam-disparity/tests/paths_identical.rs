@@ -132,3 +132,26 @@ fn bands_do_not_change_results() {
         assert_eq!(bits(&run(threads)), bits(&one), "{threads} bands");
     }
 }
+
+#[test]
+fn reused_matcher_and_output_give_fresh_results() {
+    // Outputs are written pixel by pixel, not pre-filled: a matcher and an output buffer reused
+    // across sizes and settings must give exactly what fresh ones give.
+    let (big_l, big_r) = shifted_pair(150, 70, 7, 5);
+    let (small_l, small_r) = shifted_pair(90, 40, 4, 9);
+    let full = MatcherParams { num_disparities: 24, ..MatcherParams::default() };
+    for params in [full, MatcherParams { output_step: 2, ..full }, MatcherParams { lr_check_px: None, ..full }] {
+        let mut reused = Matcher::new(params).unwrap();
+        let mut out = DisparityImage::new_invalid(0, 0);
+        out.data_px = vec![7.0; 150 * 70 + 13];
+        for (l, r) in [(&big_l, &big_r), (&small_l, &small_r), (&big_l, &big_r)] {
+            reused.compute_into(l, r, &mut out).unwrap();
+            let mut fresh = Matcher::new(params).unwrap();
+            let want = fresh.compute(l, r).unwrap();
+            assert_eq!((out.width, out.height), (want.width, want.height));
+            assert_eq!(bits(&out), bits(&want), "{params:?}");
+            assert_eq!(reused.last_cost(), fresh.last_cost());
+            assert_eq!(bits(&reused.last_right_disparity()), bits(&fresh.last_right_disparity()));
+        }
+    }
+}
