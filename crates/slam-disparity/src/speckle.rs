@@ -4,7 +4,11 @@
 //! horizontal neighbours differ by at most the tolerance, runs of adjacent rows that touch through
 //! a similar vertical pair are joined in a union-find, and the runs of small regions are cleared.
 //! That is the same 4-connected regions a flood fill finds, in one pass over the image whose
-//! union-find work is per run, not per pixel.
+//! union-find work is per run, not per pixel; bands of rows are searched in parallel.
+
+use std::ops::Range;
+
+use rayon::prelude::*;
 
 /// One horizontal run of connected valid pixels: columns `x0..x1` of row `y`.
 #[derive(Debug, Clone, Copy)]
@@ -17,12 +21,26 @@ struct Run {
 /// Reusable buffers of [`filter_speckles`].
 #[derive(Debug, Default, Clone)]
 pub struct SpeckleScratch {
-    runs: Vec<Run>,
-    /// Union-find parent of every run (a root is its own parent; roots are the lowest index).
+    /// The runs of each band of rows, with their union-find parents (band-local indices).
+    bands: Vec<BandRuns>,
+    /// Union-find parent of every run of the image (roots are the lowest index).
     parent: Vec<u32>,
     /// Pixel count of every root's region.
     size: Vec<u32>,
 }
+
+/// The runs of one band of rows, joined within the band.
+#[derive(Debug, Default, Clone)]
+struct BandRuns {
+    runs: Vec<Run>,
+    parent: Vec<u32>,
+    /// Where the runs of the band's first and last rows start and end.
+    first_row: Range<usize>,
+    last_row: Range<usize>,
+}
+
+/// Fewest rows per band of the parallel run search.
+const MIN_BAND_ROWS: usize = 32;
 
 /// Root of run `i`, halving the path on the way.
 fn find(parent: &mut [u32], mut i: u32) -> u32 {
@@ -101,8 +119,34 @@ fn join_rows(
     }
 }
 
+/// Finds the runs of rows `y0..` (the rows of `band`, `width` pixels each) and joins them
+/// within the band.
+fn band_runs(band: &[f32], y0: usize, width: usize, max_diff_px: f32, out: &mut BandRuns) {
+    out.runs.clear();
+    out.parent.clear();
+    let mut prev_rows = 0..0;
+    for (dy, row) in band.chunks_exact(width).enumerate() {
+        let first = out.runs.len();
+        row_runs(row, (y0 + dy) as u32, max_diff_px, &mut out.runs);
+        out.parent.extend(first as u32..out.runs.len() as u32);
+        if dy > 0 {
+            let above_row = band.get((dy - 1) * width..dy * width).unwrap_or(&[]);
+            let (done, current) = out.runs.split_at(first);
+            let above = done.get(prev_rows.clone()).unwrap_or(&[]);
+            join_rows(above, prev_rows.start, current, first, above_row, row, max_diff_px, &mut out.parent);
+        } else {
+            out.first_row = first..out.runs.len();
+        }
+        prev_rows = first..out.runs.len();
+    }
+    out.last_row = prev_rows;
+}
+
 /// Invalidates (sets to NaN) every 4-connected region of at most `max_size` pixels, where neighbours belong
 /// to one region when both are valid and their disparities differ by at most `max_diff_px`.
+///
+/// Bands of rows are searched in parallel and joined at their borders, so the result does not
+/// depend on the thread count.
 pub fn filter_speckles(
     disparity_px: &mut [f32],
     width: usize,
@@ -112,36 +156,52 @@ pub fn filter_speckles(
     scratch: &mut SpeckleScratch,
 ) {
     let n = width * height;
-    if max_size == 0 || width == 0 || disparity_px.len() < n || n > u32::MAX as usize {
+    if max_size == 0 || width == 0 || height == 0 || disparity_px.len() < n || n > u32::MAX as usize {
         return;
     }
-    let SpeckleScratch { runs, parent, size } = scratch;
-    runs.clear();
+    let image = &mut disparity_px[..n];
+    let band_rows = height.div_ceil(rayon::current_num_threads().max(1)).max(MIN_BAND_ROWS);
+    let n_bands = height.div_ceil(band_rows);
+    let SpeckleScratch { bands, parent, size } = scratch;
+    bands.resize_with(n_bands, BandRuns::default);
+    let bands = &mut bands[..n_bands];
+    bands.par_iter_mut().zip(image.par_chunks(band_rows * width)).enumerate().for_each(|(b, (out, rows))| {
+        band_runs(rows, b * band_rows, width, max_diff_px, out);
+    });
+    // One union-find over all runs: the bands' own joins, then the joins across band borders.
+    let offsets: Vec<usize> = bands
+        .iter()
+        .scan(0, |start, band| {
+            let o = *start;
+            *start += band.runs.len();
+            Some(o)
+        })
+        .collect();
     parent.clear();
-    let mut prev_rows = 0..0;
-    for (y, row) in disparity_px.chunks_exact(width).take(height).enumerate() {
-        let first = runs.len();
-        row_runs(row, y as u32, max_diff_px, runs);
-        parent.extend(first as u32..runs.len() as u32);
-        if y > 0 {
-            let above_row = disparity_px.get((y - 1) * width..y * width).unwrap_or(&[]);
-            let (done, current) = runs.split_at(first);
-            let above = done.get(prev_rows.clone()).unwrap_or(&[]);
-            join_rows(above, prev_rows.start, current, first, above_row, row, max_diff_px, parent);
-        }
-        prev_rows = first..runs.len();
+    for (band, &o) in bands.iter().zip(&offsets) {
+        parent.extend(band.parent.iter().map(|&p| p + o as u32));
+    }
+    for b in 1..n_bands {
+        let (above, below) = (&bands[b - 1], &bands[b]);
+        let y = b * band_rows;
+        let row = |y: usize| image.get(y * width..(y + 1) * width).unwrap_or(&[]);
+        let above_runs = above.runs.get(above.last_row.clone()).unwrap_or(&[]);
+        let below_runs = below.runs.get(below.first_row.clone()).unwrap_or(&[]);
+        let (first_above, first_below) = (offsets[b - 1] + above.last_row.start, offsets[b] + below.first_row.start);
+        join_rows(above_runs, first_above, below_runs, first_below, row(y - 1), row(y), max_diff_px, parent);
     }
     size.clear();
-    size.resize(runs.len(), 0);
-    for (i, run) in runs.iter().enumerate() {
+    size.resize(parent.len(), 0);
+    let all_runs = || bands.iter().flat_map(|band| band.runs.iter());
+    for (i, run) in all_runs().enumerate() {
         let root = find(parent, i as u32) as usize;
         size[root] = size[root].saturating_add(run.x1 - run.x0);
     }
-    for (i, run) in runs.iter().enumerate() {
+    for (i, run) in all_runs().enumerate() {
         let root = find(parent, i as u32) as usize;
         if size[root] <= max_size {
             let o = run.y as usize * width;
-            if let Some(px) = disparity_px.get_mut(o + run.x0 as usize..o + run.x1 as usize) {
+            if let Some(px) = image.get_mut(o + run.x0 as usize..o + run.x1 as usize) {
                 px.fill(f32::NAN);
             }
         }
@@ -244,5 +304,23 @@ mod tests {
             }
         }
         assert!(removed > 500 && kept > 500, "the cases must both remove and keep regions: {removed} / {kept}");
+        // Tall images are split into bands of rows (one per thread): regions crossing the band
+        // borders must come out the same for every thread count.
+        let (w, h) = (40, 230);
+        let d: Vec<f32> = (0..w * h)
+            .map(|_| {
+                let r = next();
+                if r % 5 == 0 { f32::NAN } else { ((r >> 8) % 4) as f32 * 0.75 }
+            })
+            .collect();
+        let mut want = d.clone();
+        flood_fill_reference(&mut want, w, h, 12, 1.0);
+        for threads in [1, 2, 5, 8] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let mut got = d.clone();
+            pool.install(|| filter_speckles(&mut got, w, h, 12, 1.0, &mut s));
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&got), bits(&want), "{threads} threads");
+        }
     }
 }
