@@ -105,28 +105,23 @@ fn pad_mask(shape: RowShape) -> [u16; LANES] {
     m
 }
 
-/// Lane masks of 64 lanes at 2 bits per lane (the `movemask_epi8` layout over 16-bit lanes): lane
-/// `j` of vector `v` (of `LANES_PER` lanes) lands at bits `2 (v * LANES_PER + j)`.
-#[inline(always)]
-fn chunk_mask<const LANES_PER: usize>(first: usize, count: usize, mut word: impl FnMut(usize) -> u32) -> u128 {
-    let mut bits = 0u128;
-    for v in 0..count {
-        bits |= u128::from(word(first + v)) << (2 * LANES_PER * v);
-    }
-    bits
-}
-
 /// The first lane (of `vectors` vectors of `LANES_PER` lanes) whose `movemask_epi8` bit is set, 0 if none;
 /// branch-free within each 64-lane chunk, so the winner's position does not cost mispredictions.
+/// `word(v)` has 2 bits per lane (16-bit lanes) when `LANES_PER` is 8 or 16, and 1 bit per
+/// lane (packed byte masks) when it is 32.
 #[inline(always)]
 fn first_lane<const LANES_PER: usize>(vectors: usize, mut word: impl FnMut(usize) -> u32) -> usize {
-    let per_chunk = 64 / LANES_PER;
+    let bits_per_lane = if LANES_PER == 32 { 1 } else { 2 };
+    let per_chunk = 128 / (bits_per_lane * LANES_PER);
     let mut first = 0;
     while first < vectors {
         let count = per_chunk.min(vectors - first);
-        let bits = chunk_mask::<LANES_PER>(first, count, &mut word);
+        let mut bits = 0u128;
+        for v in 0..count {
+            bits |= u128::from(word(first + v)) << (bits_per_lane * LANES_PER * v);
+        }
         if bits != 0 {
-            return first * LANES_PER + (bits.trailing_zeros() / 2) as usize;
+            return first * LANES_PER + (bits.trailing_zeros() as usize) / bits_per_lane;
         }
         first += count;
     }
@@ -294,7 +289,15 @@ unsafe fn row_wta_avx2_with(
             }
             let m128 = _mm_min_epu16(_mm256_castsi256_si128(minv), _mm256_extracti128_si256(minv, 1));
             let best = _mm256_set1_epi16(_mm_cvtsi128_si32(_mm_minpos_epu16(m128)) as i16);
-            let k = first_lane::<LANES>(groups, |g| _mm256_movemask_epi8(_mm256_cmpeq_epi16(masked(g), best)) as u32);
+            // Pairs of groups pack their 16-bit comparisons into one byte mask (1 bit per lane, in
+            // lane order once the 64-bit quarters are put back in place).
+            let eq = |g: usize| {
+                if g < groups { _mm256_cmpeq_epi16(masked(g), best) } else { _mm256_setzero_si256() }
+            };
+            let k = first_lane::<{ 2 * LANES }>(groups.div_ceil(2), |pair| {
+                let packed = _mm256_packs_epi16(eq(2 * pair), eq(2 * pair + 1));
+                _mm256_movemask_epi8(_mm256_permute4x64_epi64(packed, 0b11_01_10_00)) as u32
+            });
             let mut r = acc.with_lanes(|costs| finish_u16(shape, costs, k));
             if shape.uniqueness_ratio > 0 {
                 // The cheapest lane outside k - 1 ..= k + 1 (0xFFFF: none).
@@ -438,6 +441,13 @@ mod tests {
             assert_eq!(first_lane::<8>(12, two), set);
         }
         assert_eq!(first_lane::<16>(3, |_| 0), 0);
+        // Packed byte masks: 1 bit per lane, 32 lanes per word, 5 words (two 128-lane chunks).
+        for set in 0..160usize {
+            let word = |v: usize| if v == set / 32 { 1u32 << (set % 32) } else { 0 };
+            assert_eq!(first_lane::<32>(5, word), set);
+            let two = |v: usize| word(v) | if v == 4 { 1 << 31 } else { 0 };
+            assert_eq!(first_lane::<32>(5, two), set);
+        }
     }
 
     #[test]
