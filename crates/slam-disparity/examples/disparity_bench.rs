@@ -5,7 +5,7 @@
 //! disparity_bench --left L.png --right R.png [--gt GT.png --gt-scale 4] [--threads 1] [--iters 20]
 //!   [--num-disparities 64] [--min-disparity 0] [--window 9] [--raw] [--prefilter-cap 31]
 //!   [--texture 10] [--uniqueness 15] [--lr 1.0|off] [--speckle-size 100] [--speckle-diff 2.0]
-//!   [--subpixel none|parabola|equiangular] [--step 1] [--path scalar|sse2|avx2|neon] [--pfm out.pfm] [--png out.png]
+//!   [--subpixel none|parabola|equiangular] [--step 1] [--path scalar|sse2|avx2|avx512|neon] [--pfm out.pfm] [--png out.png]
 //! ```
 
 use std::path::PathBuf;
@@ -76,8 +76,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "scalar" => SimdPath::Scalar,
             "sse2" => SimdPath::Sse2,
             "avx2" => SimdPath::Avx2,
+            "avx512" => SimdPath::Avx512,
             "neon" => SimdPath::Neon,
-            other => return Err(format!("--path {other}: expected scalar, sse2, avx2 or neon").into()),
+            other => return Err(format!("--path {other}: expected scalar, sse2, avx2, avx512 or neon").into()),
         };
         if !path.is_available() {
             return Err(format!("--path {name} is not available on this CPU").into());

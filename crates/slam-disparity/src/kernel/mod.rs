@@ -2,9 +2,11 @@
 //!
 //! Costs are laid out per column `x` as `dp` lanes (`dp` = disparities rounded up to 16), lane `k`
 //! holding disparity `max_disparity - k`, so that the right-image pixels of one column are contiguous.
-//! Every path (scalar, SSE2, AVX2, NEON) returns bit-identical [`WtaResult`]s; the scalar path is the
-//! reference the tests compare the others with.
+//! Every path (scalar, SSE2, AVX2, AVX-512, NEON) returns bit-identical [`WtaResult`]s; the scalar path
+//! is the reference the tests compare the others with.
 
+#[cfg(target_arch = "x86_64")]
+mod avx512;
 #[cfg(target_arch = "aarch64")]
 mod neon;
 mod scalar;
@@ -23,6 +25,9 @@ pub enum SimdPath {
     Sse2,
     /// x86-64 AVX2 (u16 sums).
     Avx2,
+    /// x86-64 AVX-512 BW (u16 sums, 32 lanes per vector) when the padded disparity count is a
+    /// multiple of 32; the AVX2 kernels otherwise.
+    Avx512,
     /// aarch64 NEON (u16 sums).
     Neon,
 }
@@ -32,6 +37,9 @@ impl SimdPath {
     pub fn detect() -> Self {
         #[cfg(target_arch = "x86_64")]
         {
+            if Self::Avx512.is_available() {
+                return Self::Avx512;
+            }
             if std::arch::is_x86_feature_detected!("avx2") {
                 return Self::Avx2;
             }
@@ -56,6 +64,12 @@ impl SimdPath {
             Self::Sse2 => std::arch::is_x86_feature_detected!("sse2"),
             #[cfg(target_arch = "x86_64")]
             Self::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            #[cfg(target_arch = "x86_64")]
+            Self::Avx512 => {
+                std::arch::is_x86_feature_detected!("avx512f")
+                    && std::arch::is_x86_feature_detected!("avx512bw")
+                    && std::arch::is_x86_feature_detected!("avx2")
+            }
             #[cfg(target_arch = "aarch64")]
             Self::Neon => std::arch::is_aarch64_feature_detected!("neon"),
             #[allow(unreachable_patterns)]
@@ -65,7 +79,10 @@ impl SimdPath {
 
     /// Every path this CPU can run, scalar first.
     pub fn available() -> Vec<Self> {
-        [Self::Scalar, Self::Sse2, Self::Avx2, Self::Neon].into_iter().filter(|p| p.is_available()).collect()
+        [Self::Scalar, Self::Sse2, Self::Avx2, Self::Avx512, Self::Neon]
+            .into_iter()
+            .filter(|p| p.is_available())
+            .collect()
     }
 }
 
@@ -177,7 +194,13 @@ pub fn update_colsums(
     }
     match path {
         #[cfg(target_arch = "x86_64")]
-        SimdPath::Avx2 if path.is_available() => {
+        SimdPath::Avx512 if path.is_available() && dp.is_multiple_of(avx512::WIDE) => {
+            // SAFETY: AVX-512 BW is available (checked above), dp is a multiple of 32 and the slice
+            // lengths were checked in `shapes_ok`.
+            unsafe { avx512::update_colsums_avx512(colsum, dp, l_add, r_add, sub) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        SimdPath::Avx2 | SimdPath::Avx512 if SimdPath::Avx2.is_available() => {
             // SAFETY: AVX2 is available (checked above) and the slice lengths were checked in `shapes_ok`.
             unsafe { x86::update_colsums_avx2(colsum, dp, l_add, r_add, sub) }
         }
@@ -228,8 +251,14 @@ pub fn row_wta(
     sums16.resize(3 * shape.dp, 0);
     match path {
         #[cfg(target_arch = "x86_64")]
-        SimdPath::Avx2 if simd_ok && path.is_available() => {
-            // SAFETY: AVX2 is available, lengths were checked in `ok`, sums16 has dp lanes.
+        SimdPath::Avx512 if simd_ok && path.is_available() && shape.dp.is_multiple_of(avx512::WIDE) => {
+            // SAFETY: AVX-512 BW is available, dp is a multiple of 32, lengths were checked in `ok`,
+            // sums16 has 3 dp lanes.
+            unsafe { avx512::row_wta_avx512(shape, colsum, sums16, out, eval) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        SimdPath::Avx2 | SimdPath::Avx512 if simd_ok && SimdPath::Avx2.is_available() => {
+            // SAFETY: AVX2 is available, lengths were checked in `ok`, sums16 has 3 dp lanes.
             unsafe { x86::row_wta_avx2(shape, colsum, sums16, out, eval) }
         }
         #[cfg(target_arch = "x86_64")]

@@ -93,10 +93,10 @@ pub unsafe fn update_colsums_sse2(
     }
 }
 
-/// Lane mask of the padded group: 0xFFFF in lanes >= d_count so padding never wins.
-fn pad_mask(shape: RowShape) -> [u16; LANES] {
-    let mut m = [0u16; LANES];
-    let last = shape.dp - LANES;
+/// Lane mask of the last `N` lanes: 0xFFFF in lanes >= d_count so padding never wins.
+pub(super) fn pad_mask<const N: usize>(shape: RowShape) -> [u16; N] {
+    let mut m = [0u16; N];
+    let last = shape.dp.saturating_sub(N);
     for (j, v) in m.iter_mut().enumerate() {
         if last + j >= shape.d_count {
             *v = u16::MAX;
@@ -110,7 +110,7 @@ fn pad_mask(shape: RowShape) -> [u16; LANES] {
 /// `word(v)` has 2 bits per lane (16-bit lanes) when `LANES_PER` is 8 or 16, and 1 bit per
 /// lane (packed byte masks) when it is 32.
 #[inline(always)]
-fn first_lane<const LANES_PER: usize>(vectors: usize, mut word: impl FnMut(usize) -> u32) -> usize {
+pub(super) fn first_lane<const LANES_PER: usize>(vectors: usize, mut word: impl FnMut(usize) -> u32) -> usize {
     let bits_per_lane = if LANES_PER == 32 { 1 } else { 2 };
     let per_chunk = 128 / (bits_per_lane * LANES_PER);
     let mut first = 0;
@@ -130,7 +130,7 @@ fn first_lane<const LANES_PER: usize>(vectors: usize, mut word: impl FnMut(usize
 
 /// Where a row's window sums live while the window slides: an array of vectors (which the
 /// compiler keeps in registers when the group count is fixed) or the caller's scratch lanes.
-trait WindowSums<V: Copy> {
+pub(super) trait WindowSums<V: Copy> {
     /// Number of vectors.
     fn count(&self) -> usize;
     /// Vector `g`.
@@ -165,7 +165,7 @@ impl<V: Copy, const N: usize> WindowSums<V> for [V; N] {
 }
 
 /// Window sums kept in the caller's scratch lanes (any group count).
-struct InMemory<'a>(&'a mut [u16]);
+pub(super) struct InMemory<'a>(pub(super) &'a mut [u16]);
 
 impl<V: Copy> WindowSums<V> for InMemory<'_> {
     #[inline(always)]
@@ -227,7 +227,7 @@ pub unsafe fn row_wta_avx2(shape: RowShape, colsum: &[u16], sums: &mut [u16], ou
 /// window: `2 dp` lanes, 0xFFFF at `dp - 1 ..= dp + 1` and 0 elsewhere, so that the `dp` lanes from
 /// `dp - k` are 0xFFFF exactly at lanes `k - 1 ..= k + 1` (OR-ing them in hides the winner and its
 /// neighbours from the uniqueness minimum with one load per vector).
-fn split_scratch(shape: RowShape, sums: &mut [u16]) -> Option<(&mut [u16], &[u16])> {
+pub(super) fn split_scratch(shape: RowShape, sums: &mut [u16]) -> Option<(&mut [u16], &[u16])> {
     let dp = shape.dp;
     let (lanes, near) = sums.get_mut(..3 * dp)?.split_at_mut(dp);
     near.fill(0);
@@ -252,7 +252,7 @@ unsafe fn row_wta_avx2_with(
     let (dp, w) = (shape.dp, 2 * shape.radius + 1);
     let groups = acc.count();
     let cs = colsum.as_ptr();
-    let maskarr = pad_mask(shape);
+    let maskarr = pad_mask::<LANES>(shape);
     // SAFETY: every pointer below stays inside colsum (columns < out.len() + 2 radius, dp = 16 groups lanes each).
     unsafe {
         let mask = _mm256_loadu_si256(maskarr.as_ptr() as *const __m256i);
@@ -359,7 +359,7 @@ unsafe fn row_wta_sse2_with(
     let (dp, w) = (shape.dp, 2 * shape.radius + 1);
     let vecs = acc.count();
     let cs = colsum.as_ptr();
-    let maskarr = pad_mask(shape);
+    let maskarr = pad_mask::<LANES>(shape);
     // SAFETY: every pointer below stays inside colsum (columns < out.len() + 2 radius, dp = 8 vecs lanes each).
     unsafe {
         let mask_lo = _mm_loadu_si128(maskarr.as_ptr() as *const __m128i);

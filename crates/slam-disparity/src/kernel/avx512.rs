@@ -1,0 +1,167 @@
+//! AVX-512 (BW) kernels: 32 disparity lanes per vector, for padded disparity counts that are a
+//! multiple of 32 (the dispatcher runs the AVX2 kernels otherwise). The same integer arithmetic
+//! as the other paths, on twice the lanes: results are bit-identical.
+
+use std::arch::x86_64::*;
+
+use super::x86::{InMemory, WindowSums, first_lane, pad_mask, split_scratch};
+use super::{RowShape, WtaResult, finish_u16};
+
+/// Lanes per AVX-512 vector of u16.
+pub const WIDE: usize = 32;
+
+/// `|a - b|` of 32 unsigned bytes.
+#[inline(always)]
+fn absdiff_u8(a: __m256i) -> impl Fn(__m256i) -> __m256i {
+    // SAFETY: only called from the AVX-512 functions below, whose features include AVX2.
+    move |b| unsafe { _mm256_or_si256(_mm256_subs_epu8(a, b), _mm256_subs_epu8(b, a)) }
+}
+
+/// # Safety
+/// AVX-512 BW must be available; `colsum` holds `l_add.len() * dp` lanes, `r_add` (and `sub`'s right row)
+/// at least `l_add.len() + dp - 1` bytes, `sub`'s left row at least `l_add.len()`, `dp` a multiple of 32.
+#[target_feature(enable = "avx512f,avx512bw")]
+pub unsafe fn update_colsums_avx512(
+    colsum: &mut [u16],
+    dp: usize,
+    l_add: &[u8],
+    r_add: &[u8],
+    sub: Option<(&[u8], &[u8])>,
+) {
+    let cs = colsum.as_mut_ptr();
+    for (i, &la) in l_add.iter().enumerate() {
+        let ad = absdiff_u8(_mm256_set1_epi8(la as i8));
+        // SAFETY: column i has dp lanes inside colsum, r_add has i + dp bytes (caller contract).
+        unsafe {
+            let c0 = cs.add(i * dp);
+            let ra = r_add.as_ptr().add(i);
+            match sub {
+                Some((ls, rs)) => {
+                    let sd = absdiff_u8(_mm256_set1_epi8(*ls.get_unchecked(i) as i8));
+                    let rsp = rs.as_ptr().add(i);
+                    for g in (0..dp).step_by(WIDE) {
+                        let a = _mm512_cvtepu8_epi16(ad(_mm256_loadu_si256(ra.add(g) as *const __m256i)));
+                        let s = _mm512_cvtepu8_epi16(sd(_mm256_loadu_si256(rsp.add(g) as *const __m256i)));
+                        let p = c0.add(g) as *mut __m512i;
+                        let c = _mm512_loadu_si512(p as *const __m512i);
+                        _mm512_storeu_si512(p, _mm512_sub_epi16(_mm512_add_epi16(c, a), s));
+                    }
+                }
+                None => {
+                    for g in (0..dp).step_by(WIDE) {
+                        let a = _mm512_cvtepu8_epi16(ad(_mm256_loadu_si256(ra.add(g) as *const __m256i)));
+                        let p = c0.add(g) as *mut __m512i;
+                        _mm512_storeu_si512(p, _mm512_add_epi16(_mm512_loadu_si512(p as *const __m512i), a));
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// # Safety
+/// AVX-512 BW must be available; `colsum` holds `(out.len() + 2 radius) * dp` lanes, `sums` holds
+/// `3 dp` lanes, `dp` is a multiple of 32 and `1 <= d_count <= dp`; every cost fits `u16` below 0xFFFF.
+#[target_feature(enable = "avx512f,avx512bw")]
+pub unsafe fn row_wta_avx512(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut [WtaResult], eval: &[bool]) {
+    // Up to 256 disparities the window sums are a fixed array kept in registers; beyond, `sums`.
+    let zero = _mm512_setzero_si512();
+    let Some((lanes, near)) = split_scratch(shape, sums) else { return };
+    // SAFETY: the caller's contract is passed on unchanged.
+    unsafe {
+        match shape.dp / WIDE {
+            1 => row_wta_avx512_with(shape, colsum, [zero; 1], near, out, eval),
+            2 => row_wta_avx512_with(shape, colsum, [zero; 2], near, out, eval),
+            3 => row_wta_avx512_with(shape, colsum, [zero; 3], near, out, eval),
+            4 => row_wta_avx512_with(shape, colsum, [zero; 4], near, out, eval),
+            5 => row_wta_avx512_with(shape, colsum, [zero; 5], near, out, eval),
+            6 => row_wta_avx512_with(shape, colsum, [zero; 6], near, out, eval),
+            7 => row_wta_avx512_with(shape, colsum, [zero; 7], near, out, eval),
+            8 => row_wta_avx512_with(shape, colsum, [zero; 8], near, out, eval),
+            _ => row_wta_avx512_with(shape, colsum, InMemory(lanes), near, out, eval),
+        }
+    }
+}
+
+/// The lowest u16 lane of a vector.
+///
+/// # Safety
+/// AVX-512 BW must be available.
+#[target_feature(enable = "avx512f,avx512bw")]
+#[inline]
+unsafe fn horizontal_min(v: __m512i) -> u16 {
+    let half = _mm256_min_epu16(_mm512_castsi512_si256(v), _mm512_extracti64x4_epi64(v, 1));
+    let quarter = _mm_min_epu16(_mm256_castsi256_si128(half), _mm256_extracti128_si256(half, 1));
+    _mm_cvtsi128_si32(_mm_minpos_epu16(quarter)) as u16
+}
+
+/// [`row_wta_avx512`] with the window sums in `acc` (`shape.dp / 32` vectors) and the near-lane
+/// window `near` (see [`split_scratch`]).
+///
+/// # Safety
+/// As [`row_wta_avx512`], with `acc.count() == shape.dp / 32` and `near.len() == 2 * shape.dp`.
+#[target_feature(enable = "avx512f,avx512bw")]
+unsafe fn row_wta_avx512_with(
+    shape: RowShape,
+    colsum: &[u16],
+    mut acc: impl WindowSums<__m512i>,
+    near: &[u16],
+    out: &mut [WtaResult],
+    eval: &[bool],
+) {
+    let (dp, w) = (shape.dp, 2 * shape.radius + 1);
+    let groups = acc.count();
+    let cs = colsum.as_ptr();
+    let maskarr = pad_mask::<WIDE>(shape);
+    // SAFETY: every pointer below stays inside colsum (columns < out.len() + 2 radius, dp = 32 groups
+    // lanes each) or near (2 dp lanes, read from dp - k with k < dp).
+    unsafe {
+        let mask = _mm512_loadu_si512(maskarr.as_ptr() as *const __m512i);
+        for g in 0..groups {
+            acc.set(g, _mm512_setzero_si512());
+        }
+        for c in 0..w {
+            for g in 0..groups {
+                let v = _mm512_loadu_si512(cs.add(c * dp + g * WIDE) as *const __m512i);
+                acc.set(g, _mm512_add_epi16(acc.get(g), v));
+            }
+        }
+        for (i, o) in out.iter_mut().enumerate() {
+            if i > 0 {
+                let enter = cs.add((i + w - 1) * dp);
+                let leave = cs.add((i - 1) * dp);
+                for g in 0..groups {
+                    let e = _mm512_loadu_si512(enter.add(g * WIDE) as *const __m512i);
+                    let l = _mm512_loadu_si512(leave.add(g * WIDE) as *const __m512i);
+                    acc.set(g, _mm512_sub_epi16(_mm512_add_epi16(acc.get(g), e), l));
+                }
+            }
+            if !super::evaluates(eval, i) {
+                *o = WtaResult::SKIPPED;
+                continue;
+            }
+            // The last group's padding lanes never win.
+            let masked = |g: usize| if g == groups - 1 { _mm512_or_si512(acc.get(g), mask) } else { acc.get(g) };
+            let mut minv = masked(groups - 1);
+            for g in 0..groups - 1 {
+                minv = _mm512_min_epu16(minv, acc.get(g));
+            }
+            let best = _mm512_set1_epi16(horizontal_min(minv) as i16);
+            // Comparison masks are one bit per lane already: the first set bit is the winner.
+            let k = first_lane::<WIDE>(groups, |g| _mm512_cmpeq_epi16_mask(masked(g), best));
+            let mut r = acc.with_lanes(|costs| finish_u16(shape, costs, k));
+            if shape.uniqueness_ratio > 0 {
+                // The cheapest lane outside k - 1 ..= k + 1 (0xFFFF: none).
+                let hide = near.as_ptr().add(dp - k);
+                let mut far = _mm512_set1_epi16(-1);
+                for g in 0..groups {
+                    let h = _mm512_loadu_si512(hide.add(g * WIDE) as *const __m512i);
+                    far = _mm512_min_epu16(far, _mm512_or_si512(masked(g), h));
+                }
+                let runner_up = u32::from(horizontal_min(far));
+                r.unique = shape.is_unique(r.cost, if runner_up == 0xFFFF { u32::MAX } else { runner_up });
+            }
+            *o = r;
+        }
+    }
+}
