@@ -137,7 +137,7 @@ impl PyMatcher {
         compute(py, &mut self.inner, left, right)
     }
 
-    /// The SIMD kernel in use (`Avx2`, `Sse2`, `Neon` or `Scalar`).
+    /// The SIMD kernel in use (`Avx512`, `Avx2`, `Sse2`, `Neon` or `Scalar`).
     #[getter]
     fn simd(&self) -> String {
         format!("{:?}", self.inner.path())

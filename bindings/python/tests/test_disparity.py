@@ -66,7 +66,7 @@ def test_matcher_reuse_and_layouts_agree(sim_pair):
     wide_l, wide_r = np.repeat(gl, 2, axis=1), np.repeat(gr, 2, axis=1)
     np.testing.assert_array_equal(matcher.compute(wide_l[:, ::2], wide_r[:, ::2]), a)
     assert matcher.params["num_disparities"] == 32 and matcher.max_disparity == 31
-    assert matcher.simd in {"Avx2", "Sse2", "Neon", "Scalar"}
+    assert matcher.simd in {"Avx512", "Avx2", "Sse2", "Neon", "Scalar"}
 
 
 def test_output_step_computes_only_its_grid(sim_pair):
