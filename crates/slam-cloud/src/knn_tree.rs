@@ -19,7 +19,7 @@ use crate::error::{Error, Result};
 use crate::neighbours::Neighbour;
 
 /// Most points in one leaf.
-pub const LEAF_SIZE: usize = 12;
+pub const LEAF_SIZE: usize = 16;
 
 /// Subtrees with more points than this are built on two rayon tasks.
 const PARALLEL_BUILD_MIN: usize = 16_384;
