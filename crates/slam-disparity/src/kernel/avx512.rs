@@ -4,8 +4,8 @@
 
 use std::arch::x86_64::*;
 
-use super::x86::{InMemory, WindowSums, first_lane, pad_mask, split_scratch};
-use super::{RowShape, WtaResult, finish_u16};
+use super::x86::{InMemory, Lanes16, WindowSums, first_lane, split_scratch, winner_search};
+use super::{RowShape, WtaResult};
 
 /// Lanes per AVX-512 vector of u16.
 pub const WIDE: usize = 32;
@@ -83,16 +83,53 @@ pub unsafe fn row_wta_avx512(shape: RowShape, colsum: &[u16], sums: &mut [u16], 
     }
 }
 
-/// The lowest u16 lane of a vector.
-///
-/// # Safety
-/// AVX-512 BW must be available.
-#[target_feature(enable = "avx512f,avx512bw")]
-#[inline]
-unsafe fn horizontal_min(v: __m512i) -> u16 {
-    let half = _mm256_min_epu16(_mm512_castsi512_si256(v), _mm512_extracti64x4_epi64(v, 1));
-    let quarter = _mm_min_epu16(_mm256_castsi256_si128(half), _mm256_extracti128_si256(half, 1));
-    _mm_cvtsi128_si32(_mm_minpos_epu16(quarter)) as u16
+impl Lanes16 for __m512i {
+    const LANES: usize = WIDE;
+    #[inline(always)]
+    unsafe fn splat(v: u16) -> Self {
+        // SAFETY: AVX-512 BW is available (caller contract).
+        unsafe { _mm512_set1_epi16(v as i16) }
+    }
+    #[inline(always)]
+    unsafe fn load(p: *const u16) -> Self {
+        // SAFETY: as the caller's contract.
+        unsafe { _mm512_loadu_si512(p as *const __m512i) }
+    }
+    #[inline(always)]
+    unsafe fn add(a: Self, b: Self) -> Self {
+        // SAFETY: AVX-512 BW is available (caller contract).
+        unsafe { _mm512_add_epi16(a, b) }
+    }
+    #[inline(always)]
+    unsafe fn sub(a: Self, b: Self) -> Self {
+        // SAFETY: AVX-512 BW is available (caller contract).
+        unsafe { _mm512_sub_epi16(a, b) }
+    }
+    #[inline(always)]
+    unsafe fn min(a: Self, b: Self) -> Self {
+        // SAFETY: AVX-512 BW is available (caller contract).
+        unsafe { _mm512_min_epu16(a, b) }
+    }
+    #[inline(always)]
+    unsafe fn or(a: Self, b: Self) -> Self {
+        // SAFETY: AVX-512 BW is available (caller contract).
+        unsafe { _mm512_or_si512(a, b) }
+    }
+    #[inline(always)]
+    unsafe fn horizontal_min(v: Self) -> u16 {
+        // SAFETY: AVX-512 BW (and so AVX2) is available (caller contract).
+        unsafe {
+            let half = _mm256_min_epu16(_mm512_castsi512_si256(v), _mm512_extracti64x4_epi64(v, 1));
+            let quarter = _mm_min_epu16(_mm256_castsi256_si128(half), _mm256_extracti128_si256(half, 1));
+            _mm_cvtsi128_si32(_mm_minpos_epu16(quarter)) as u16
+        }
+    }
+    #[inline(always)]
+    unsafe fn first_equal(groups: usize, get: impl Fn(usize) -> Self, value: Self) -> usize {
+        // Comparison masks are one bit per lane already: the first set bit is the winner.
+        // SAFETY: AVX-512 BW is available (caller contract).
+        first_lane::<WIDE>(groups, |g| unsafe { _mm512_cmpeq_epi16_mask(get(g), value) })
+    }
 }
 
 /// [`row_wta_avx512`] with the window sums in `acc` (`shape.dp / 32` vectors) and the near-lane
@@ -104,64 +141,11 @@ unsafe fn horizontal_min(v: __m512i) -> u16 {
 unsafe fn row_wta_avx512_with(
     shape: RowShape,
     colsum: &[u16],
-    mut acc: impl WindowSums<__m512i>,
+    acc: impl WindowSums<__m512i>,
     near: &[u16],
     out: &mut [WtaResult],
     eval: &[bool],
 ) {
-    let (dp, w) = (shape.dp, 2 * shape.radius + 1);
-    let groups = acc.count();
-    let cs = colsum.as_ptr();
-    let maskarr = pad_mask::<WIDE>(shape);
-    // SAFETY: every pointer below stays inside colsum (columns < out.len() + 2 radius, dp = 32 groups
-    // lanes each) or near (2 dp lanes, read from dp - k with k < dp).
-    unsafe {
-        let mask = _mm512_loadu_si512(maskarr.as_ptr() as *const __m512i);
-        for g in 0..groups {
-            acc.set(g, _mm512_setzero_si512());
-        }
-        for c in 0..w {
-            for g in 0..groups {
-                let v = _mm512_loadu_si512(cs.add(c * dp + g * WIDE) as *const __m512i);
-                acc.set(g, _mm512_add_epi16(acc.get(g), v));
-            }
-        }
-        for (i, o) in out.iter_mut().enumerate() {
-            if i > 0 {
-                let enter = cs.add((i + w - 1) * dp);
-                let leave = cs.add((i - 1) * dp);
-                for g in 0..groups {
-                    let e = _mm512_loadu_si512(enter.add(g * WIDE) as *const __m512i);
-                    let l = _mm512_loadu_si512(leave.add(g * WIDE) as *const __m512i);
-                    acc.set(g, _mm512_sub_epi16(_mm512_add_epi16(acc.get(g), e), l));
-                }
-            }
-            if !super::evaluates(eval, i) {
-                *o = WtaResult::SKIPPED;
-                continue;
-            }
-            // The last group's padding lanes never win.
-            let masked = |g: usize| if g == groups - 1 { _mm512_or_si512(acc.get(g), mask) } else { acc.get(g) };
-            let mut minv = masked(groups - 1);
-            for g in 0..groups - 1 {
-                minv = _mm512_min_epu16(minv, acc.get(g));
-            }
-            let best = _mm512_set1_epi16(horizontal_min(minv) as i16);
-            // Comparison masks are one bit per lane already: the first set bit is the winner.
-            let k = first_lane::<WIDE>(groups, |g| _mm512_cmpeq_epi16_mask(masked(g), best));
-            let mut r = acc.with_lanes(|costs| finish_u16(shape, costs, k));
-            if shape.uniqueness_ratio > 0 {
-                // The cheapest lane outside k - 1 ..= k + 1 (0xFFFF: none).
-                let hide = near.as_ptr().add(dp - k);
-                let mut far = _mm512_set1_epi16(-1);
-                for g in 0..groups {
-                    let h = _mm512_loadu_si512(hide.add(g * WIDE) as *const __m512i);
-                    far = _mm512_min_epu16(far, _mm512_or_si512(masked(g), h));
-                }
-                let runner_up = u32::from(horizontal_min(far));
-                r.unique = shape.is_unique(r.cost, if runner_up == 0xFFFF { u32::MAX } else { runner_up });
-            }
-            *o = r;
-        }
-    }
+    // SAFETY: the caller's contract, on a function compiled for AVX-512 BW.
+    unsafe { winner_search(shape, colsum, acc, near, out, eval) }
 }

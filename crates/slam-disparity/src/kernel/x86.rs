@@ -235,6 +235,97 @@ pub(super) fn split_scratch(shape: RowShape, sums: &mut [u16]) -> Option<(&mut [
     Some((lanes, near))
 }
 
+/// One vector of u16 lanes and the operations the winner search needs ([`winner_search`]),
+/// implemented per instruction set by thin intrinsic wrappers. The methods are only called
+/// from functions compiled for that instruction set, into which they are inlined.
+pub(super) trait Lanes16: Copy {
+    /// Lanes per vector.
+    const LANES: usize;
+    /// # Safety
+    /// The instruction set must be available (also for every method below).
+    unsafe fn splat(v: u16) -> Self;
+    /// # Safety
+    /// `p` points at `LANES` readable u16.
+    unsafe fn load(p: *const u16) -> Self;
+    /// # Safety
+    /// As [`Lanes16::splat`].
+    unsafe fn add(a: Self, b: Self) -> Self;
+    /// # Safety
+    /// As [`Lanes16::splat`].
+    unsafe fn sub(a: Self, b: Self) -> Self;
+    /// # Safety
+    /// As [`Lanes16::splat`].
+    unsafe fn min(a: Self, b: Self) -> Self;
+    /// # Safety
+    /// As [`Lanes16::splat`].
+    unsafe fn or(a: Self, b: Self) -> Self;
+    /// The lowest lane.
+    ///
+    /// # Safety
+    /// As [`Lanes16::splat`].
+    unsafe fn horizontal_min(v: Self) -> u16;
+    /// The first lane of the `groups` vectors `get(0..groups)` equal to `value` (0 if none).
+    ///
+    /// # Safety
+    /// As [`Lanes16::splat`].
+    unsafe fn first_equal(groups: usize, get: impl Fn(usize) -> Self, value: Self) -> usize;
+}
+
+impl Lanes16 for __m256i {
+    const LANES: usize = LANES;
+    #[inline(always)]
+    unsafe fn splat(v: u16) -> Self {
+        // SAFETY: AVX2 is available (caller contract).
+        unsafe { _mm256_set1_epi16(v as i16) }
+    }
+    #[inline(always)]
+    unsafe fn load(p: *const u16) -> Self {
+        // SAFETY: as the caller's contract.
+        unsafe { _mm256_loadu_si256(p as *const __m256i) }
+    }
+    #[inline(always)]
+    unsafe fn add(a: Self, b: Self) -> Self {
+        // SAFETY: AVX2 is available (caller contract).
+        unsafe { _mm256_add_epi16(a, b) }
+    }
+    #[inline(always)]
+    unsafe fn sub(a: Self, b: Self) -> Self {
+        // SAFETY: AVX2 is available (caller contract).
+        unsafe { _mm256_sub_epi16(a, b) }
+    }
+    #[inline(always)]
+    unsafe fn min(a: Self, b: Self) -> Self {
+        // SAFETY: AVX2 is available (caller contract).
+        unsafe { _mm256_min_epu16(a, b) }
+    }
+    #[inline(always)]
+    unsafe fn or(a: Self, b: Self) -> Self {
+        // SAFETY: AVX2 is available (caller contract).
+        unsafe { _mm256_or_si256(a, b) }
+    }
+    #[inline(always)]
+    unsafe fn horizontal_min(v: Self) -> u16 {
+        // SAFETY: AVX2 is available (caller contract).
+        unsafe {
+            let half = _mm_min_epu16(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
+            _mm_cvtsi128_si32(_mm_minpos_epu16(half)) as u16
+        }
+    }
+    #[inline(always)]
+    unsafe fn first_equal(groups: usize, get: impl Fn(usize) -> Self, value: Self) -> usize {
+        // Pairs of groups pack their 16-bit comparisons into one byte mask (1 bit per lane, in
+        // lane order once the 64-bit quarters are put back in place).
+        // SAFETY: AVX2 is available (caller contract).
+        unsafe {
+            let eq = |g: usize| if g < groups { _mm256_cmpeq_epi16(get(g), value) } else { _mm256_setzero_si256() };
+            first_lane::<{ 2 * LANES }>(groups.div_ceil(2), |pair| {
+                let packed = _mm256_packs_epi16(eq(2 * pair), eq(2 * pair + 1));
+                _mm256_movemask_epi8(_mm256_permute4x64_epi64(packed, 0b11_01_10_00)) as u32
+            })
+        }
+    }
+}
+
 /// [`row_wta_avx2`] with the window sums in `acc` (`shape.dp / 16` vectors) and the near-lane
 /// window `near` (see [`split_scratch`]).
 ///
@@ -244,25 +335,52 @@ pub(super) fn split_scratch(shape: RowShape, sums: &mut [u16]) -> Option<(&mut [
 unsafe fn row_wta_avx2_with(
     shape: RowShape,
     colsum: &[u16],
-    mut acc: impl WindowSums<__m256i>,
+    acc: impl WindowSums<__m256i>,
     near: &[u16],
     out: &mut [WtaResult],
     eval: &[bool],
 ) {
-    let (dp, w) = (shape.dp, 2 * shape.radius + 1);
+    // SAFETY: the caller's contract, on a function compiled for AVX2.
+    unsafe { winner_search(shape, colsum, acc, near, out, eval) }
+}
+
+/// The sliding-window winner search on vectors of `V::LANES` u16 lanes (AVX2, AVX-512): window
+/// sums in `acc` (`shape.dp / V::LANES` vectors, padding lanes in the last one only), the
+/// near-lane window `near` (see [`split_scratch`]) for the uniqueness test.
+///
+/// # Safety
+/// The instruction set of `V` must be available and this must be inlined into a function
+/// compiled for it; `colsum` holds `(out.len() + 2 radius) * dp` lanes, `acc.count() == dp /
+/// V::LANES`, `near.len() == 2 dp`, `d_count > dp - V::LANES`; every cost fits u16 below 0xFFFF.
+#[inline(always)]
+pub(super) unsafe fn winner_search<V: Lanes16>(
+    shape: RowShape,
+    colsum: &[u16],
+    mut acc: impl WindowSums<V>,
+    near: &[u16],
+    out: &mut [WtaResult],
+    eval: &[bool],
+) {
+    let (dp, w, lanes) = (shape.dp, 2 * shape.radius + 1, V::LANES);
     let groups = acc.count();
     let cs = colsum.as_ptr();
-    let maskarr = pad_mask::<LANES>(shape);
-    // SAFETY: every pointer below stays inside colsum (columns < out.len() + 2 radius, dp = 16 groups lanes each).
+    // Lane mask of the last vector: 0xFFFF in lanes >= d_count so padding never wins.
+    let mut pad = [0u16; 32];
+    for (j, v) in pad.iter_mut().enumerate().take(lanes) {
+        if dp - lanes + j >= shape.d_count {
+            *v = u16::MAX;
+        }
+    }
+    // SAFETY: every pointer below stays inside colsum (columns < out.len() + 2 radius, dp lanes
+    // each) or near (2 dp lanes, read from dp - k with k < dp); the instruction set is there.
     unsafe {
-        let mask = _mm256_loadu_si256(maskarr.as_ptr() as *const __m256i);
+        let mask = V::load(pad.as_ptr());
         for g in 0..groups {
-            acc.set(g, _mm256_setzero_si256());
+            acc.set(g, V::splat(0));
         }
         for c in 0..w {
             for g in 0..groups {
-                let v = _mm256_loadu_si256(cs.add(c * dp + g * LANES) as *const __m256i);
-                acc.set(g, _mm256_add_epi16(acc.get(g), v));
+                acc.set(g, V::add(acc.get(g), V::load(cs.add(c * dp + g * lanes))));
             }
         }
         for (i, o) in out.iter_mut().enumerate() {
@@ -270,9 +388,8 @@ unsafe fn row_wta_avx2_with(
                 let enter = cs.add((i + w - 1) * dp);
                 let leave = cs.add((i - 1) * dp);
                 for g in 0..groups {
-                    let e = _mm256_loadu_si256(enter.add(g * LANES) as *const __m256i);
-                    let l = _mm256_loadu_si256(leave.add(g * LANES) as *const __m256i);
-                    acc.set(g, _mm256_sub_epi16(_mm256_add_epi16(acc.get(g), e), l));
+                    let (e, l) = (V::load(enter.add(g * lanes)), V::load(leave.add(g * lanes)));
+                    acc.set(g, V::sub(V::add(acc.get(g), e), l));
                 }
             }
             if !super::evaluates(eval, i) {
@@ -280,35 +397,23 @@ unsafe fn row_wta_avx2_with(
                 continue;
             }
             // The last group's padding lanes never win.
-            let masked = |g: usize| if g == groups - 1 { _mm256_or_si256(acc.get(g), mask) } else { acc.get(g) };
-            // The minimum over all lanes, then the first group holding it and its first lane
-            // there: ties go to the lowest lane index.
+            let masked = |g: usize| if g == groups - 1 { V::or(acc.get(g), mask) } else { acc.get(g) };
+            // The minimum over all lanes, then its first lane: ties go to the lowest lane index.
             let mut minv = masked(groups - 1);
             for g in 0..groups - 1 {
-                minv = _mm256_min_epu16(minv, acc.get(g));
+                minv = V::min(minv, acc.get(g));
             }
-            let m128 = _mm_min_epu16(_mm256_castsi256_si128(minv), _mm256_extracti128_si256(minv, 1));
-            let best = _mm256_set1_epi16(_mm_cvtsi128_si32(_mm_minpos_epu16(m128)) as i16);
-            // Pairs of groups pack their 16-bit comparisons into one byte mask (1 bit per lane, in
-            // lane order once the 64-bit quarters are put back in place).
-            let eq = |g: usize| {
-                if g < groups { _mm256_cmpeq_epi16(masked(g), best) } else { _mm256_setzero_si256() }
-            };
-            let k = first_lane::<{ 2 * LANES }>(groups.div_ceil(2), |pair| {
-                let packed = _mm256_packs_epi16(eq(2 * pair), eq(2 * pair + 1));
-                _mm256_movemask_epi8(_mm256_permute4x64_epi64(packed, 0b11_01_10_00)) as u32
-            });
+            let best = V::splat(V::horizontal_min(minv));
+            let k = V::first_equal(groups, masked, best);
             let mut r = acc.with_lanes(|costs| finish_u16(shape, costs, k));
             if shape.uniqueness_ratio > 0 {
                 // The cheapest lane outside k - 1 ..= k + 1 (0xFFFF: none).
-                let hide = near.as_ptr().add(shape.dp - k);
-                let mut far = _mm256_set1_epi16(-1);
+                let hide = near.as_ptr().add(dp - k);
+                let mut far = V::splat(u16::MAX);
                 for g in 0..groups {
-                    let h = _mm256_loadu_si256(hide.add(g * LANES) as *const __m256i);
-                    far = _mm256_min_epu16(far, _mm256_or_si256(masked(g), h));
+                    far = V::min(far, V::or(masked(g), V::load(hide.add(g * lanes))));
                 }
-                let f128 = _mm_min_epu16(_mm256_castsi256_si128(far), _mm256_extracti128_si256(far, 1));
-                let runner_up = _mm_cvtsi128_si32(_mm_minpos_epu16(f128)) as u32 & 0xFFFF;
+                let runner_up = u32::from(V::horizontal_min(far));
                 r.unique = shape.is_unique(r.cost, if runner_up == 0xFFFF { u32::MAX } else { runner_up });
             }
             *o = r;
