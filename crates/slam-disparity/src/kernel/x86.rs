@@ -1,4 +1,5 @@
-//! SSE2 and AVX2 kernels (u16 costs, 16 disparity lanes per group).
+//! SSE2 and AVX2 kernels (u16 costs, 16 disparity lanes per group), and the winner search that AVX2
+//! and AVX-512 share ([`winner_search`] over [`Lanes16`]).
 
 use std::arch::x86_64::*;
 
@@ -94,7 +95,7 @@ pub unsafe fn update_colsums_sse2(
 }
 
 /// Lane mask of the last `N` lanes: 0xFFFF in lanes >= d_count so padding never wins.
-pub(super) fn pad_mask<const N: usize>(shape: RowShape) -> [u16; N] {
+fn pad_mask<const N: usize>(shape: RowShape) -> [u16; N] {
     let mut m = [0u16; N];
     let last = shape.dp.saturating_sub(N);
     for (j, v) in m.iter_mut().enumerate() {
