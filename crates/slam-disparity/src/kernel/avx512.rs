@@ -4,18 +4,11 @@
 
 use std::arch::x86_64::*;
 
-use super::x86::{InMemory, Lanes16, WindowSums, first_lane, split_scratch, winner_search};
+use super::x86::{InMemory, Lanes16, WindowSums, first_lane, split_scratch, update_columns, winner_search};
 use super::{RowShape, WtaResult};
 
 /// Lanes per AVX-512 vector of u16.
 pub const WIDE: usize = 32;
-
-/// `|a - b|` of 32 unsigned bytes.
-#[inline(always)]
-fn absdiff_u8(a: __m256i) -> impl Fn(__m256i) -> __m256i {
-    // SAFETY: only called from the AVX-512 functions below, whose features include AVX2.
-    move |b| unsafe { _mm256_or_si256(_mm256_subs_epu8(a, b), _mm256_subs_epu8(b, a)) }
-}
 
 /// # Safety
 /// AVX-512 BW must be available; `colsum` holds `l_add.len() * dp` lanes, `r_add` (and `sub`'s right row)
@@ -28,35 +21,8 @@ pub unsafe fn update_colsums_avx512(
     r_add: &[u8],
     sub: Option<(&[u8], &[u8])>,
 ) {
-    let cs = colsum.as_mut_ptr();
-    for (i, &la) in l_add.iter().enumerate() {
-        let ad = absdiff_u8(_mm256_set1_epi8(la as i8));
-        // SAFETY: column i has dp lanes inside colsum, r_add has i + dp bytes (caller contract).
-        unsafe {
-            let c0 = cs.add(i * dp);
-            let ra = r_add.as_ptr().add(i);
-            match sub {
-                Some((ls, rs)) => {
-                    let sd = absdiff_u8(_mm256_set1_epi8(*ls.get_unchecked(i) as i8));
-                    let rsp = rs.as_ptr().add(i);
-                    for g in (0..dp).step_by(WIDE) {
-                        let a = _mm512_cvtepu8_epi16(ad(_mm256_loadu_si256(ra.add(g) as *const __m256i)));
-                        let s = _mm512_cvtepu8_epi16(sd(_mm256_loadu_si256(rsp.add(g) as *const __m256i)));
-                        let p = c0.add(g) as *mut __m512i;
-                        let c = _mm512_loadu_si512(p as *const __m512i);
-                        _mm512_storeu_si512(p, _mm512_sub_epi16(_mm512_add_epi16(c, a), s));
-                    }
-                }
-                None => {
-                    for g in (0..dp).step_by(WIDE) {
-                        let a = _mm512_cvtepu8_epi16(ad(_mm256_loadu_si256(ra.add(g) as *const __m256i)));
-                        let p = c0.add(g) as *mut __m512i;
-                        _mm512_storeu_si512(p, _mm512_add_epi16(_mm512_loadu_si512(p as *const __m512i), a));
-                    }
-                }
-            }
-        }
-    }
+    // SAFETY: the caller's contract, on a function compiled for AVX-512 BW.
+    unsafe { update_columns::<__m512i>(colsum, dp, l_add, r_add, sub) }
 }
 
 /// # Safety
@@ -96,6 +62,19 @@ impl Lanes16 for __m512i {
         unsafe { _mm512_loadu_si512(p as *const __m512i) }
     }
     #[inline(always)]
+    unsafe fn store(p: *mut u16, v: Self) {
+        // SAFETY: as the caller's contract.
+        unsafe { _mm512_storeu_si512(p as *mut __m512i, v) }
+    }
+    #[inline(always)]
+    unsafe fn absdiff_widened(row: *const u8, l: u8) -> Self {
+        // SAFETY: as the caller's contract; AVX-512 BW (and so AVX2) is available.
+        unsafe {
+            let (a, b) = (_mm256_set1_epi8(l as i8), _mm256_loadu_si256(row as *const __m256i));
+            _mm512_cvtepu8_epi16(_mm256_or_si256(_mm256_subs_epu8(a, b), _mm256_subs_epu8(b, a)))
+        }
+    }
+    #[inline(always)]
     unsafe fn add(a: Self, b: Self) -> Self {
         // SAFETY: AVX-512 BW is available (caller contract).
         unsafe { _mm512_add_epi16(a, b) }
@@ -128,7 +107,7 @@ impl Lanes16 for __m512i {
     unsafe fn first_equal(groups: usize, get: impl Fn(usize) -> Self, value: Self) -> usize {
         // Comparison masks are one bit per lane already: the first set bit is the winner.
         // SAFETY: AVX-512 BW is available (caller contract).
-        first_lane::<WIDE>(groups, |g| unsafe { _mm512_cmpeq_epi16_mask(get(g), value) })
+        first_lane::<WIDE, 1>(groups, |g| unsafe { _mm512_cmpeq_epi16_mask(get(g), value) })
     }
 }
 

@@ -23,32 +23,45 @@ pub unsafe fn update_colsums_avx2(
     r_add: &[u8],
     sub: Option<(&[u8], &[u8])>,
 ) {
+    // SAFETY: the caller's contract, on a function compiled for AVX2.
+    unsafe { update_columns::<__m256i>(colsum, dp, l_add, r_add, sub) }
+}
+
+/// Adds `|l_add[i] - r_add[i + k]|` (minus `|l_sub[i] - r_sub[i + k]|`) to `colsum[i * dp + k]`
+/// on vectors of `V::LANES` lanes (AVX2, AVX-512).
+///
+/// # Safety
+/// The instruction set of `V` must be available and this must be inlined into a function
+/// compiled for it; `colsum` holds `l_add.len() * dp` lanes, `r_add` (and `sub`'s right row) at
+/// least `l_add.len() + dp - 1` bytes, `sub`'s left row at least `l_add.len()`, `dp` a multiple
+/// of `V::LANES`.
+#[inline(always)]
+pub(super) unsafe fn update_columns<V: Lanes16>(
+    colsum: &mut [u16],
+    dp: usize,
+    l_add: &[u8],
+    r_add: &[u8],
+    sub: Option<(&[u8], &[u8])>,
+) {
     let cs = colsum.as_mut_ptr();
     for (i, &la) in l_add.iter().enumerate() {
-        let lav = _mm_set1_epi8(la as i8);
-        let ad = absdiff_u8(lav);
-        // SAFETY: column i has dp lanes inside colsum, r_add has i + dp bytes (caller contract).
+        // SAFETY: column i has dp lanes inside colsum, the right rows have i + dp bytes (caller
+        // contract); the instruction set is there.
         unsafe {
             let c0 = cs.add(i * dp);
             let ra = r_add.as_ptr().add(i);
             match sub {
                 Some((ls, rs)) => {
-                    let lsv = _mm_set1_epi8(*ls.get_unchecked(i) as i8);
-                    let sd = absdiff_u8(lsv);
+                    let lsv = *ls.get_unchecked(i);
                     let rsp = rs.as_ptr().add(i);
-                    for g in (0..dp).step_by(LANES) {
-                        let a = _mm256_cvtepu8_epi16(ad(_mm_loadu_si128(ra.add(g) as *const __m128i)));
-                        let s = _mm256_cvtepu8_epi16(sd(_mm_loadu_si128(rsp.add(g) as *const __m128i)));
-                        let p = c0.add(g) as *mut __m256i;
-                        let c = _mm256_loadu_si256(p);
-                        _mm256_storeu_si256(p, _mm256_sub_epi16(_mm256_add_epi16(c, a), s));
+                    for g in (0..dp).step_by(V::LANES) {
+                        let (a, s) = (V::absdiff_widened(ra.add(g), la), V::absdiff_widened(rsp.add(g), lsv));
+                        V::store(c0.add(g), V::sub(V::add(V::load(c0.add(g)), a), s));
                     }
                 }
                 None => {
-                    for g in (0..dp).step_by(LANES) {
-                        let a = _mm256_cvtepu8_epi16(ad(_mm_loadu_si128(ra.add(g) as *const __m128i)));
-                        let p = c0.add(g) as *mut __m256i;
-                        _mm256_storeu_si256(p, _mm256_add_epi16(_mm256_loadu_si256(p), a));
+                    for g in (0..dp).step_by(V::LANES) {
+                        V::store(c0.add(g), V::add(V::load(c0.add(g)), V::absdiff_widened(ra.add(g), la)));
                     }
                 }
             }
@@ -106,13 +119,16 @@ fn pad_mask<const N: usize>(shape: RowShape) -> [u16; N] {
     m
 }
 
-/// The first lane (of `vectors` vectors of `LANES_PER` lanes) whose `movemask_epi8` bit is set, 0 if none;
-/// branch-free within each 64-lane chunk, so the winner's position does not cost mispredictions.
-/// `word(v)` has 2 bits per lane (16-bit lanes) when `LANES_PER` is 8 or 16, and 1 bit per
-/// lane (packed byte masks) when it is 32.
+/// The first lane (of `vectors` words of `LANES_PER` lanes at `BITS` bits per lane) whose mask bit
+/// is set, 0 if none; branch-free within each 128-bit chunk of words, so the winner's position does
+/// not cost mispredictions. `BITS` is 2 for `movemask_epi8` of 16-bit lanes and 1 for byte masks
+/// packed from them or AVX-512 comparison masks.
 #[inline(always)]
-pub(super) fn first_lane<const LANES_PER: usize>(vectors: usize, mut word: impl FnMut(usize) -> u32) -> usize {
-    let bits_per_lane = if LANES_PER == 32 { 1 } else { 2 };
+pub(super) fn first_lane<const LANES_PER: usize, const BITS: usize>(
+    vectors: usize,
+    mut word: impl FnMut(usize) -> u32,
+) -> usize {
+    let bits_per_lane = BITS;
     let per_chunk = 128 / (bits_per_lane * LANES_PER);
     let mut first = 0;
     while first < vectors {
@@ -249,6 +265,14 @@ pub(super) trait Lanes16: Copy {
     /// `p` points at `LANES` readable u16.
     unsafe fn load(p: *const u16) -> Self;
     /// # Safety
+    /// `p` points at `LANES` writable u16.
+    unsafe fn store(p: *mut u16, v: Self);
+    /// `|l - row[j]|` of the `LANES` bytes from `row`, one per u16 lane.
+    ///
+    /// # Safety
+    /// `row` points at `LANES` readable bytes.
+    unsafe fn absdiff_widened(row: *const u8, l: u8) -> Self;
+    /// # Safety
     /// As [`Lanes16::splat`].
     unsafe fn add(a: Self, b: Self) -> Self;
     /// # Safety
@@ -285,6 +309,16 @@ impl Lanes16 for __m256i {
         unsafe { _mm256_loadu_si256(p as *const __m256i) }
     }
     #[inline(always)]
+    unsafe fn store(p: *mut u16, v: Self) {
+        // SAFETY: as the caller's contract.
+        unsafe { _mm256_storeu_si256(p as *mut __m256i, v) }
+    }
+    #[inline(always)]
+    unsafe fn absdiff_widened(row: *const u8, l: u8) -> Self {
+        // SAFETY: as the caller's contract; AVX2 is available.
+        unsafe { _mm256_cvtepu8_epi16(absdiff_u8(_mm_set1_epi8(l as i8))(_mm_loadu_si128(row as *const __m128i))) }
+    }
+    #[inline(always)]
     unsafe fn add(a: Self, b: Self) -> Self {
         // SAFETY: AVX2 is available (caller contract).
         unsafe { _mm256_add_epi16(a, b) }
@@ -319,7 +353,7 @@ impl Lanes16 for __m256i {
         // SAFETY: AVX2 is available (caller contract).
         unsafe {
             let eq = |g: usize| if g < groups { _mm256_cmpeq_epi16(get(g), value) } else { _mm256_setzero_si256() };
-            first_lane::<{ 2 * LANES }>(groups.div_ceil(2), |pair| {
+            first_lane::<{ 2 * LANES }, 1>(groups.div_ceil(2), |pair| {
                 let packed = _mm256_packs_epi16(eq(2 * pair), eq(2 * pair + 1));
                 _mm256_movemask_epi8(_mm256_permute4x64_epi64(packed, 0b11_01_10_00)) as u32
             })
@@ -512,7 +546,7 @@ unsafe fn row_wta_sse2_with(
             let m = min_epu16_sse2(m, _mm_shuffle_epi32(m, 0b10_11_00_01));
             let m = min_epu16_sse2(m, _mm_shufflelo_epi16(m, 0b10_11_00_01));
             let bv = _mm_set1_epi16(_mm_cvtsi128_si32(m) as i16);
-            let k = first_lane::<8>(vecs, |v| _mm_movemask_epi8(_mm_cmpeq_epi16(masked(v), bv)) as u32);
+            let k = first_lane::<8, 2>(vecs, |v| _mm_movemask_epi8(_mm_cmpeq_epi16(masked(v), bv)) as u32);
             let mut r = acc.with_lanes(|costs| finish_u16(shape, costs, k));
             if shape.uniqueness_ratio > 0 {
                 // The cheapest lane outside k - 1 ..= k + 1 (0xFFFF: none).
@@ -542,17 +576,17 @@ mod tests {
         // 12 vectors of 8 lanes (two chunks of 64 lanes), one set lane at a time, plus a later one.
         for set in 0..96usize {
             let word = |v: usize| if v == set / 8 { 3u32 << (2 * (set % 8)) } else { 0 };
-            assert_eq!(first_lane::<8>(12, word), set);
+            assert_eq!(first_lane::<8, 2>(12, word), set);
             let two = |v: usize| word(v) | if v == 11 { 3 << 14 } else { 0 };
-            assert_eq!(first_lane::<8>(12, two), set);
+            assert_eq!(first_lane::<8, 2>(12, two), set);
         }
-        assert_eq!(first_lane::<16>(3, |_| 0), 0);
+        assert_eq!(first_lane::<16, 2>(3, |_| 0), 0);
         // Packed byte masks: 1 bit per lane, 32 lanes per word, 5 words (two 128-lane chunks).
         for set in 0..160usize {
             let word = |v: usize| if v == set / 32 { 1u32 << (set % 32) } else { 0 };
-            assert_eq!(first_lane::<32>(5, word), set);
+            assert_eq!(first_lane::<32, 1>(5, word), set);
             let two = |v: usize| word(v) | if v == 4 { 1 << 31 } else { 0 };
-            assert_eq!(first_lane::<32>(5, two), set);
+            assert_eq!(first_lane::<32, 1>(5, two), set);
         }
     }
 
