@@ -430,19 +430,15 @@ impl Band<'_> {
         let right_written = self.params.lr_check_px.is_some();
         let rows = disp.chunks_mut(g.width).zip(cost.chunks_mut(g.width)).zip(rdisp.chunks_mut(g.width));
         for (y, ((d, c), rd)) in (y0..).zip(rows) {
-            if computed.contains(&y) && y.is_multiple_of(step) {
-                for part in [0..g.x_lo, g.x_hi..g.width] {
-                    if let (Some(d), Some(c)) = (d.get_mut(part.clone()), c.get_mut(part)) {
-                        d.fill(f32::NAN);
-                        c.fill(u32::MAX);
-                    }
+            let row_computed = computed.contains(&y) && y.is_multiple_of(step);
+            let unwritten = if row_computed { [0..g.x_lo, g.x_hi..g.width] } else { [0..g.width, 0..0] };
+            for part in unwritten {
+                if let (Some(d), Some(c)) = (d.get_mut(part.clone()), c.get_mut(part)) {
+                    d.fill(f32::NAN);
+                    c.fill(u32::MAX);
                 }
-                if !right_written {
-                    rd.fill(f32::NAN);
-                }
-            } else {
-                d.fill(f32::NAN);
-                c.fill(u32::MAX);
+            }
+            if !(row_computed && right_written) {
                 rd.fill(f32::NAN);
             }
         }
@@ -534,7 +530,8 @@ impl Band<'_> {
             })),
             None => valid.extend(wta.iter().map(|res| res.unique)),
         }
-        // Then the refinement, selected rather than branched on validity.
+        // Then the refinement, selected rather than branched on validity. (Two loops: one loop
+        // doing both measured 10-15 % slower on the whole frame.)
         let max_d = g.max_d;
         let mode = p.subpixel;
         for ((res, &ok), d_px) in wta.iter().zip(valid.iter()).zip(d_out.iter_mut()) {
