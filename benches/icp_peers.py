@@ -4,7 +4,7 @@
 Runs (1 and 2 threads) the peers' whole registration call (downsampling, normals or
 covariances, kd-tree, ICP) and ours (crates/slam-icp/examples/register_bench.rs, built in
 release mode), then prints one table, and a convergence-basin table on the bunny pair.
-Usage: python3 benches/icp_peers.py [--data DIR] [--repeat 5] [--basin 100]
+Usage: python3 benches/icp_peers.py [--data DIR] [--repeat 5] [--rounds 3] [--basin 100]
 """
 import argparse, json, os, subprocess, sys, tempfile, time
 
@@ -85,10 +85,27 @@ def offset(rng, max_deg, max_m):
     t[:3, 3] = d * rng.uniform(0, max_m)
     return t
 
+def measure_round(cases, repeat, rows):
+    """One pass over every cell, appending one row per library and cell to `rows`."""
+    for name, folder, voxel, max_corr, init, ref in cases:
+        src, tgt = (os.path.join(folder, f) for f in (("source.ply", "target.ply") if name == "velodyne" else ("bun045.ply", "bun000.ply")))
+        sp, tp = load(src), load(tgt)
+        for method, sg_kind, o3d_kind in [("p2p_svd", "ICP", "p2p"), ("p2p_gn", "ICP", None), ("plane", "PLANE_ICP", "plane"), ("gicp", "GICP", None)]:
+            for threads in (1, 2):
+                base, t = median_ms(lambda: small_gicp_align(sp, tp, voxel, sg_kind, threads, max_corr, init), repeat)
+                rows.append((name, voxel, method, "small_gicp", threads, base, 1.0, *rot_trans_error(t, ref)))
+                if o3d_kind and threads == 1:
+                    ms, t = median_ms(lambda: open3d_align(sp, tp, voxel, o3d_kind, max_corr, init), repeat)
+                    rows.append((name, voxel, method, "open3d", 1, ms, ms / base, *rot_trans_error(t, ref)))
+                for approx in (False, True):
+                    ms, ts = run_ours(src, tgt, voxel, method, threads, repeat, max_corr, init, approx)
+                    rows.append((name, voxel, method, "ours-approx" if approx else "ours", threads, ms, ms / base, *rot_trans_error(ts[0], ref)))
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", default=os.environ.get("SLAM_DATA", os.path.join(ROOT, "..", "shared", "data")))
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--rounds", type=int, default=3, help="passes over the table; each cell reports the medians")
     ap.add_argument("--basin", type=int, default=100)
     args = ap.parse_args()
     subprocess.check_call(["cargo", "build", "--release", "-q", "-p", "slam-icp", "--example", "register_bench"], cwd=ROOT)
@@ -100,19 +117,16 @@ def main():
     cases = [("velodyne", vel, 0.25, 1.0, np.eye(4), vel_ref), ("velodyne", vel, 0.1, 1.0, np.eye(4), vel_ref),
              ("bunny", bun, 0.002, 0.01, bun_init, bun_ref)]
     rows = []
-    for name, folder, voxel, max_corr, init, ref in cases:
-        src, tgt = (os.path.join(folder, f) for f in (("source.ply", "target.ply") if name == "velodyne" else ("bun045.ply", "bun000.ply")))
-        sp, tp = load(src), load(tgt)
-        for method, sg_kind, o3d_kind in [("p2p_svd", "ICP", "p2p"), ("p2p_gn", "ICP", None), ("plane", "PLANE_ICP", "plane"), ("gicp", "GICP", None)]:
-            for threads in (1, 2):
-                base, t = median_ms(lambda: small_gicp_align(sp, tp, voxel, sg_kind, threads, max_corr, init), args.repeat)
-                rows.append((name, voxel, method, "small_gicp", threads, base, 1.0, *rot_trans_error(t, ref)))
-                if o3d_kind and threads == 1:
-                    ms, t = median_ms(lambda: open3d_align(sp, tp, voxel, o3d_kind, max_corr, init), args.repeat)
-                    rows.append((name, voxel, method, "open3d", 1, ms, ms / base, *rot_trans_error(t, ref)))
-                for approx in (False, True):
-                    ms, ts = run_ours(src, tgt, voxel, method, threads, args.repeat, max_corr, init, approx)
-                    rows.append((name, voxel, method, "ours-approx" if approx else "ours", threads, ms, ms / base, *rot_trans_error(ts[0], ref)))
+    for _ in range(args.rounds):
+        measure_round(cases, args.repeat, rows)
+    # One row per cell: the median over the rounds of its time and of its ratio (each ratio
+    # taken within its round, so that a burst of load on this shared machine hits both sides).
+    mid = lambda xs: sorted(xs)[len(xs) // 2]
+    cells = {}
+    for r in rows:
+        cells.setdefault(r[:5], []).append(r)
+    rows = [(*key, mid([r[5] for r in rs]), mid([r[6] for r in rs]), rs[0][7], rs[0][8]) for key, rs in cells.items()]
+    print(f"medians over {args.rounds} rounds of {args.repeat} calls per library and cell")
     print("| dataset | voxel m | method | library | threads | ms | ratio vs small_gicp | rot err deg | trans err m |")
     print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:

@@ -37,6 +37,9 @@ pub struct RegisterArgs {
     /// Use a coarse-to-fine voxel pyramid (4x, 2x, 1x the voxel).
     #[arg(long)]
     pub pyramid: bool,
+    /// Anderson acceleration depth of `point` and `svd` (0: plain iteration, as the original).
+    #[arg(long, default_value_t = 3)]
+    pub anderson: usize,
     /// Where to write the estimated 4x4 T_target_source.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -123,6 +126,7 @@ pub fn run(args: RegisterArgs) -> anyhow::Result<()> {
         max_iterations: args.max_iterations,
         rejection: Rejection { colour_hs: args.hsi, ..Rejection::default() },
         use_pyramid: args.pyramid,
+        anderson_depth: args.anderson,
         ..RegistrationSettings::default()
     };
     let start = Instant::now();

@@ -169,12 +169,13 @@ impl PyRegistration {
 /// size of the downsampling, metres (None: every point). `max_correspondence`: metres, default
 /// 5 voxels (1 m without `voxel`). `hsi`: reject pairs by hue/saturation difference (needs
 /// colours). `pyramid`: coarse-to-fine at 4x, 2x, 1x the voxel. `kernel` ('huber', 'cauchy',
-/// 'geman_mcclure', 'tukey') with `kernel_scale` metres. Defaults equal the `slam-rs register`
+/// 'geman_mcclure', 'tukey') with `kernel_scale` metres. `anderson`: Anderson acceleration depth
+/// of 'point' and 'svd' (0: plain iteration). Defaults equal the `slam-rs register`
 /// CLI's, so both give the same transform on the same files. The GIL is released throughout.
 #[pyfunction]
 #[pyo3(signature = (source, target, init=None, *, method="gicp", voxel=None, max_correspondence=None, hsi=false,
     max_iterations=50, pyramid=false, neighbours=10, kernel=None, kernel_scale=1.0, sampling_stride=1,
-    min_fitness=0.3))]
+    min_fitness=0.3, anderson=3))]
 #[allow(clippy::too_many_arguments)]
 pub fn register<'py>(
     py: Python<'py>,
@@ -192,6 +193,7 @@ pub fn register<'py>(
     kernel_scale: f64,
     sampling_stride: usize,
     min_fitness: f64,
+    anderson: usize,
 ) -> PyResult<PyRegistration> {
     let method = parse_method(method)?;
     let init: Isometry3<f64> = match init {
@@ -221,6 +223,7 @@ pub fn register<'py>(
         rejection: Rejection { colour_hs: hsi, ..Rejection::default() },
         use_pyramid: pyramid,
         min_fitness,
+        anderson_depth: anderson,
         ..RegistrationSettings::default()
     };
     let (s, t) = (source.get(), target.get());

@@ -107,6 +107,22 @@ def test_hsi_needs_colours_and_works_with_them():
     np.testing.assert_allclose(reg.transform, np.eye(4), atol=1e-6)
 
 
+@pytest.mark.parametrize("method", ["point", "svd"])
+def test_anderson_acceleration_same_optimum_fewer_iterations(scene_pair, method):
+    # Point-to-point has many fixed points along its valley, millimetres apart here: the
+    # accelerated run may end at another one, but not a worse one, and sooner.
+    source, target, t_true, _ = scene_pair
+    kw = dict(method=method, voxel=0.1, max_correspondence=0.5, max_iterations=300)
+    plain = slam_rs.register(source, target, anderson=0, **kw)
+    fast = slam_rs.register(source, target, **kw)
+    assert plain.converged and fast.converged
+    (dt_p, dr_p), (dt_f, dr_f) = pose_error(plain.transform, t_true), pose_error(fast.transform, t_true)
+    assert dt_f <= dt_p * 1.05 and dr_f <= dr_p * 1.05, (dt_p, dr_p, dt_f, dr_f)
+    assert fast.iterations < plain.iterations, (fast.iterations, plain.iterations)
+    with pytest.raises(slam_rs.InvalidInputError, match="anderson"):
+        slam_rs.register(source, target, anderson=9, **kw)
+
+
 def test_bad_inputs_raise():
     pts = structured_cloud(2000)
     with pytest.raises(slam_rs.InvalidInputError, match="method"):

@@ -1,4 +1,5 @@
-//! Per-stage timings of one registration of a PLY pair (single thread).
+//! Per-stage timings of one registration of a PLY pair (single thread):
+//! `stage_timing SOURCE TARGET [VOXEL] [ANDERSON_DEPTH]`.
 
 use slam_icp::{Method, PrepareSettings, PreparedCloud, RegistrationSettings, register};
 use std::path::Path;
@@ -8,6 +9,7 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let (Some(src), Some(tgt)) = (args.get(1), args.get(2)) else { return };
     let voxel: f32 = args.get(3).and_then(|v| v.parse().ok()).unwrap_or(0.25);
+    let anderson_depth: usize = args.get(4).and_then(|v| v.parse().ok()).unwrap_or(0);
     let source = slam_cloud::io::read_ply(Path::new(src)).unwrap_or_else(|e| panic!("{e}"));
     let target = slam_cloud::io::read_ply(Path::new(tgt)).unwrap_or_else(|e| panic!("{e}"));
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap_or_else(|e| panic!("{e}"));
@@ -37,6 +39,7 @@ fn main() {
                     max_iterations: 20,
                     rotation_eps_rad: 0.1f64.to_radians(),
                     translation_eps_m: 1e-3,
+                    anderson_depth,
                     ..RegistrationSettings::default()
                 };
                 let t = Instant::now();

@@ -6,6 +6,7 @@
 //! [`register_clouds`] for a one-off.
 
 pub mod adaptive;
+pub mod anderson;
 pub mod covariance;
 pub mod degeneracy;
 pub mod error;

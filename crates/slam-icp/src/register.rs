@@ -1,5 +1,6 @@
 //! The registration loop: correspondences, rejection, solve, iterate.
 
+use crate::anderson::{Anderson, MAX_DEPTH, from_params, to_params};
 use crate::degeneracy::analyse;
 use crate::error::{Error, Result};
 use crate::hsi::hs_difference;
@@ -64,6 +65,8 @@ struct Pair {
 struct ChunkStats {
     matched: usize,
     hs_sum: f64,
+    /// Sum over the samples of the squared neighbour distance capped at the gate.
+    energy: f64,
 }
 
 /// Reusable buffers of the registration loop (no allocation per iteration; reuse one
@@ -111,6 +114,9 @@ fn validate(settings: &RegistrationSettings) -> Result<()> {
     }
     if settings.max_iterations == 0 {
         return bad("max_iterations must be >= 1".into());
+    }
+    if settings.anderson_depth > MAX_DEPTH {
+        return bad(format!("anderson_depth = {} must be at most {MAX_DEPTH}", settings.anderson_depth));
     }
     if let Some(f) = settings.rejection.trimmed_fraction
         && !(0.0..1.0).contains(&f)
@@ -214,6 +220,8 @@ fn solve_step(h: &Matrix6<f64>, b: &Vector6<f64>) -> Option<Vector6<f64>> {
 
 struct IterationOutcome {
     t_new: Isometry3<f64>,
+    /// Nearest-neighbour energy at the pose searched (squared distances capped at the gate).
+    energy: f64,
     stats: Normal,
     info: Matrix6<f64>,
     ok: bool,
@@ -253,8 +261,10 @@ fn iterate(
             };
             if d2 > max_d2 {
                 pair.target = NO_MATCH;
+                st.energy += max_d2 as f64;
                 continue;
             }
+            st.energy += d2 as f64;
             pair.target = idx;
             pair.dist2 = d2;
             if let (Some(a), Some(b)) = (src_hs, tgt_hs) {
@@ -270,9 +280,11 @@ fn iterate(
     });
     let mut matched = 0usize;
     let mut hs_sum = 0.0f64;
+    let mut energy = 0.0f64;
     for st in &ws.stats {
         matched += st.matched;
         hs_sum += st.hs_sum;
+        energy += st.energy;
     }
     let hs_mean = if matched > 0 { (hs_sum / matched as f64) as f32 } else { 0.0 };
     let hs_limit = if s.rejection.colour_hs { hs_mean } else { f32::INFINITY };
@@ -393,7 +405,7 @@ fn iterate(
             }
         }
     };
-    IterationOutcome { t_new, stats: total, info: info_h, ok }
+    IterationOutcome { t_new, energy, stats: total, info: info_h, ok }
 }
 
 /// Unweighted point-to-plane information `sum J^T J` of the last iteration's inlier pairs
@@ -462,22 +474,55 @@ pub fn register_with_workspace(
         let scale = if finest_voxel > 0.0 { (src.voxel_m.max(tgt.voxel_m) / finest_voxel) as f64 } else { 1.0 };
         let max_corr = settings.max_correspondence_m * scale.max(1.0);
         converged = false;
+        // Anderson state: the plain step from the last accepted pose and its energy, kept
+        // while `t` is an extrapolated pose not yet checked.
+        let point_to_point = matches!(settings.method, Method::PointToPointSvd | Method::PointToPointGaussNewton);
+        let mut accel = (point_to_point && settings.anderson_depth > 0).then(|| Anderson::new(settings.anderson_depth));
+        let mut plain_step: Option<Isometry3<f64>> = None;
+        let mut accepted_energy = f64::INFINITY;
+        let mut last_jump: Option<Isometry3<f64>> = None;
         for it in 0..settings.max_iterations {
             let approx = settings.approximate_nn && it >= 2;
             let out = iterate(&inputs, settings, workspace, &t, max_corr, approx);
             iterations += 1;
+            if let (Some(acc), Some(plain)) = (accel.as_mut(), plain_step.take())
+                && out.energy > accepted_energy
+            {
+                // The extrapolation made things worse: take the plain step instead.
+                acc.reset();
+                t = plain;
+                last_jump = None;
+                continue;
+            }
+            accepted_energy = out.energy;
             last = Some((out.stats, out.info, samples));
             if !out.ok {
                 break;
             }
-            let delta = t.inverse() * out.t_new;
-            t = out.t_new;
-            if delta.rotation.angle() < settings.rotation_eps_rad
-                && delta.translation.vector.norm() < settings.translation_eps_m
-            {
+            let small = |d: &Isometry3<f64>| {
+                d.rotation.angle() < settings.rotation_eps_rad
+                    && d.translation.vector.norm() < settings.translation_eps_m
+            };
+            // Converged when the plain update is small, and (accelerated) when the last
+            // extrapolated move was small too: a long jump means the plain steps were creeping.
+            if small(&(t.inverse() * out.t_new)) && last_jump.as_ref().is_none_or(small) {
+                t = out.t_new;
                 converged = true;
                 break;
             }
+            t = match accel.as_mut() {
+                Some(acc) => {
+                    plain_step = Some(out.t_new);
+                    let next = from_params(&acc.step(&to_params(&t), &to_params(&out.t_new)));
+                    last_jump = Some(t.inverse() * next);
+                    next
+                }
+                None => out.t_new,
+            };
+        }
+        // An extrapolated pose left unchecked at the iteration cap: return the plain step.
+        if let Some(plain) = plain_step {
+            t = plain;
         }
         if level == 0 && settings.method != Method::PointToPlane && last.is_some() {
             plane_info = plane_information(&inputs, settings, workspace);

@@ -102,6 +102,11 @@ pub struct RegistrationSettings {
     pub degenerate_ratio: f64,
     /// Flag `low_fitness` when the inlier ratio is below this.
     pub min_fitness: f64,
+    /// Anderson acceleration of the point-to-point methods over this many past iterations
+    /// (`0`: off; at most [`crate::anderson::MAX_DEPTH`]): an extrapolated pose is kept only
+    /// when it does not raise the nearest-neighbour energy. Point-to-plane and GICP ignore
+    /// it: their Gauss-Newton steps converge in a few iterations, and it added some.
+    pub anderson_depth: usize,
 }
 
 impl Default for RegistrationSettings {
@@ -120,13 +125,14 @@ impl Default for RegistrationSettings {
             use_pyramid: false,
             degenerate_ratio: 1e-3,
             min_fitness: 0.3,
+            anderson_depth: 3,
         }
     }
 }
 
 impl RegistrationSettings {
     /// The original method: point-to-point by SVD with HSI colour rejection, every
-    /// `sampling_stride`-th source point, no distance gate.
+    /// `sampling_stride`-th source point, no distance gate, plain iteration.
     pub fn original(sampling_stride: usize) -> Self {
         Self {
             method: Method::PointToPointSvd,
@@ -134,6 +140,7 @@ impl RegistrationSettings {
             sampling_stride,
             max_iterations: 50,
             rejection: Rejection { colour_hs: true, ..Rejection::default() },
+            anderson_depth: 0,
             ..Self::default()
         }
     }

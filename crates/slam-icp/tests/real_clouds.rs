@@ -57,3 +57,59 @@ fn velodyne_pair_matches_reference() {
         assert!(reg.is_reliable(), "{method:?}: {reg:?}");
     }
 }
+
+/// Anderson acceleration changes how point-to-point gets to its optimum, not the optimum:
+/// run to a tight tolerance, both end at the same pose; stopped at the benchmark's
+/// 0.1 deg / 1 mm update, the accelerated run takes fewer iterations and ends within that
+/// tolerance of the optimum.
+#[test]
+fn anderson_acceleration_reaches_the_same_point_to_point_optimum_sooner() {
+    let Some(data) = data_dir() else { return };
+    let dir = data.join("clouds/velodyne_pair");
+    let source = slam_cloud::io::read_ply(&dir.join("source.ply")).unwrap();
+    let target = slam_cloud::io::read_ply(&dir.join("target.ply")).unwrap();
+    let prep =
+        PrepareSettings { voxel_m: Some(0.25), normals: false, covariances: false, ..PrepareSettings::default() };
+    let s = PreparedCloud::new(&source, &prep).unwrap();
+    let t = PreparedCloud::new(&target, &prep).unwrap();
+    for method in [Method::PointToPointSvd, Method::PointToPointGaussNewton] {
+        let run = |anderson_depth, rotation_eps_rad, translation_eps_m| {
+            let settings = RegistrationSettings {
+                method,
+                max_iterations: 300,
+                rotation_eps_rad,
+                translation_eps_m,
+                anderson_depth,
+                ..RegistrationSettings::default()
+            };
+            register(&s, &t, &Isometry3::identity(), &settings).unwrap()
+        };
+        let (plain, fast) = (run(0, 1e-7, 1e-6), run(3, 1e-7, 1e-6));
+        let (rot, trans) = pose_error(&fast.T_target_source, &plain.T_target_source);
+        assert!(plain.converged && fast.converged, "{method:?}: {plain:?} {fast:?}");
+        assert!(rot.to_degrees() < 0.01 && trans < 1e-3, "{method:?}: optima {rot} rad {trans} m apart");
+        let optimum = plain.T_target_source;
+        let (plain_loose, fast_loose) = (run(0, 0.1f64.to_radians(), 1e-3), run(3, 0.1f64.to_radians(), 1e-3));
+        let (rot_p, trans_p) = pose_error(&plain_loose.T_target_source, &optimum);
+        let (rot_f, trans_f) = pose_error(&fast_loose.T_target_source, &optimum);
+        eprintln!(
+            "{}: tight {} / {} it ({:.5} deg {:.6} m apart); loose plain {} it {:.4} deg {:.5} m, accelerated {} it {:.4} deg {:.5} m",
+            method.name(),
+            plain.iterations,
+            fast.iterations,
+            rot.to_degrees(),
+            trans,
+            plain_loose.iterations,
+            rot_p.to_degrees(),
+            trans_p,
+            fast_loose.iterations,
+            rot_f.to_degrees(),
+            trans_f
+        );
+        assert!(fast_loose.iterations < plain_loose.iterations, "{method:?}: {fast_loose:?} {plain_loose:?}");
+        assert!(
+            rot_f.to_degrees() < 0.1 && trans_f < 2e-3,
+            "{method:?}: accelerated stopped {rot_f} rad {trans_f} m off"
+        );
+    }
+}

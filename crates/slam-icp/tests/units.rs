@@ -187,6 +187,8 @@ fn bad_input_gives_typed_errors() {
     assert!(matches!(register(&bare, &bare, &id, &bad), Err(Error::InvalidSettings(_))));
     let bad = RegistrationSettings { max_correspondence_m: -1.0, ..RegistrationSettings::default() };
     assert!(matches!(register(&bare, &bare, &id, &bad), Err(Error::InvalidSettings(_))));
+    let bad = RegistrationSettings { anderson_depth: 6, ..RegistrationSettings::default() };
+    assert!(matches!(register(&bare, &bare, &id, &bad), Err(Error::InvalidSettings(m)) if m.contains("anderson")));
     let bad_voxel = PrepareSettings { voxel_m: Some(0.0), ..prep };
     assert!(matches!(PreparedCloud::new(&bumpy_surface(10, 1), &bad_voxel), Err(Error::InvalidSettings(_))));
     // Non-convergence is a flag, not an error: one iteration from far away.

@@ -202,8 +202,10 @@ def register(
     kernel_scale: float = 1.0,
     sampling_stride: int = 1,
     min_fitness: float = 0.3,
+    anderson: int = 3,
 ) -> Registration:
-    """Aligns source onto target ('gicp' | 'plane' | 'point' | 'svd'); defaults equal the CLI's."""
+    """Aligns source onto target ('gicp' | 'plane' | 'point' | 'svd'); defaults equal the CLI's.
+    anderson: Anderson acceleration depth of 'point' and 'svd' (0: plain iteration)."""
 
 # --- datasets --------------------------------------------------------------------------------
 
