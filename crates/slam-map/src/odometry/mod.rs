@@ -144,6 +144,15 @@ fn unit_hash(frame_index: usize, i: usize) -> f32 {
     (z >> 40) as f32 / (1u64 << 24) as f32
 }
 
+/// Every `stride`-th point of `cloud` (uniform sampling in pixel order).
+fn uniform_sample(cloud: &PointCloud, stride: usize) -> Result<PointCloud> {
+    let stride = stride.max(1);
+    let keep: Vec<bool> = (0..cloud.len()).map(|i| i % stride == 0).collect();
+    let mut sampled = cloud.clone();
+    sampled.retain_mask(&keep)?;
+    Ok(sampled)
+}
+
 /// `settings` for preparing `cloud`: a cloud that carries its own normals and covariances (the
 /// stereo noise model's) keeps them instead of estimating plane covariances.
 fn keeping_geometry(cloud: &PointCloud, mut settings: PrepareSettings) -> PrepareSettings {
@@ -393,6 +402,11 @@ impl StereoOdometry {
         if let Some(noise) = self.stereo_noise(voxel_m) {
             noise.annotate(&mut down, settings.neighbours_k)?;
         }
+        let mut settings = settings;
+        if self.point_to_point() && !coarse {
+            // Already sampled; a voxel pass would put the points back on the grid's lattice.
+            settings.voxel_m = None;
+        }
         let prepared = PreparedCloud::new(&down, &keeping_geometry(&down, settings))?;
         Ok((down, prepared))
     }
@@ -409,6 +423,14 @@ impl StereoOdometry {
             self.coarse_target = Some(PreparedCloud::named(&self.target_cloud, &settings, "local map")?);
         }
         Ok(())
+    }
+
+    /// Whether the frame-to-map metric is point-to-point. Its frames are sampled uniformly, as
+    /// in the original method, instead of by voxel centroids: centroids of walls parallel to the
+    /// voxel grid form a lattice, which point-to-point matches best unmoved (the synthetic
+    /// rooms' frames then registered as standing still).
+    fn point_to_point(&self) -> bool {
+        matches!(self.settings.method, Method::PointToPointSvd | Method::PointToPointGaussNewton)
     }
 
     fn prepare_settings(&self, voxel_m: f32) -> PrepareSettings {
@@ -471,6 +493,9 @@ impl StereoOdometry {
             PointCloud::default()
         } else {
             let mut down = voxel_downsample(&cloud, voxel_m, VoxelMode::Centroid)?;
+            if self.point_to_point() && !down.is_empty() {
+                down = uniform_sample(&cloud, cloud.len().div_ceil(down.len()))?;
+            }
             self.taper_far_points(&mut down, frame.index)?;
             down
         };
@@ -804,6 +829,29 @@ mod tests {
             worst = worst.max(error.translation.vector.norm());
         }
         worst
+    }
+
+    #[test]
+    fn point_to_point_tracks_the_lateral_room_instead_of_standing_still() {
+        // Voxel centroids of the room's grid-parallel walls made point-to-point register every
+        // frame as standing still (100 % drift); uniformly sampled frames must track (about
+        // 10 % here at 320x240; 4-6 % drift at 640x480).
+        let config = SimConfig { width: 320, height: 240, seed: 42, ..SimConfig::default() };
+        let seq = Preset::Lateral.sequence(&config).unwrap();
+        for method in [Method::PointToPointSvd, Method::PointToPointGaussNewton] {
+            let settings = OdometrySettings { loop_closure: false, method, ..OdometrySettings::default() };
+            let mut odo = StereoOdometry::new(*seq.rig(), settings).unwrap();
+            let frames = 24;
+            let mut last = Isometry3::identity();
+            for i in 0..frames {
+                last = odo.process(&seq.frame(i).unwrap().into_stereo_frame().unwrap()).unwrap().T_world_camera;
+            }
+            let truth = seq.poses()[0].inverse() * seq.poses()[frames - 1];
+            let path = truth.translation.vector.norm();
+            let error = (truth.inverse() * last).translation.vector.norm();
+            eprintln!("{method:?}: {:.1} mm after {:.0} mm", error * 1e3, path * 1e3);
+            assert!(path > 0.5 && error < 0.2 * path, "{method:?}: {error} m off after {path} m");
+        }
     }
 
     #[test]
