@@ -476,8 +476,8 @@ pub fn register_with_workspace(
         converged = false;
         // Anderson state: the plain step from the last accepted pose and its energy, kept
         // while `t` is an extrapolated pose not yet checked.
-        let point_to_point = matches!(settings.method, Method::PointToPointSvd | Method::PointToPointGaussNewton);
-        let mut accel = (point_to_point && settings.anderson_depth > 0).then(|| Anderson::new(settings.anderson_depth));
+        let mut accel = (settings.method.is_point_to_point() && settings.anderson_depth > 0)
+            .then(|| Anderson::new(settings.anderson_depth));
         let mut plain_step: Option<Isometry3<f64>> = None;
         let mut accepted_energy = f64::INFINITY;
         let mut last_jump: Option<Isometry3<f64>> = None;

@@ -59,6 +59,11 @@ impl Method {
             Method::Gicp => "gicp",
         }
     }
+
+    /// Point-to-point (either solver): the metric without surface normals.
+    pub fn is_point_to_point(self) -> bool {
+        matches!(self, Method::PointToPointSvd | Method::PointToPointGaussNewton)
+    }
 }
 
 /// Correspondence rejection stages, applied after nearest-neighbour search.

@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 use nalgebra::{Isometry3, Matrix6};
 use serde::Serialize;
 use slam_camera::{StereoFrame, StereoRig};
-use slam_cloud::{PointCloud, VoxelMode, voxel_downsample};
+use slam_cloud::{PointCloud, VoxelMode, uniform_sample, voxel_downsample};
 use slam_disparity::{DisparityImage, Matcher, MatcherParams, SpeckleFilter};
 use slam_icp::{Method, PrepareSettings, PreparedCloud, Registration, RegistrationSettings, RobustKernel, Workspace};
 
@@ -142,15 +142,6 @@ fn unit_hash(frame_index: usize, i: usize) -> f32 {
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^= z >> 31;
     (z >> 40) as f32 / (1u64 << 24) as f32
-}
-
-/// Every `stride`-th point of `cloud` (uniform sampling in pixel order).
-fn uniform_sample(cloud: &PointCloud, stride: usize) -> Result<PointCloud> {
-    let stride = stride.max(1);
-    let keep: Vec<bool> = (0..cloud.len()).map(|i| i % stride == 0).collect();
-    let mut sampled = cloud.clone();
-    sampled.retain_mask(&keep)?;
-    Ok(sampled)
 }
 
 /// `settings` for preparing `cloud`: a cloud that carries its own normals and covariances (the
@@ -398,14 +389,13 @@ impl StereoOdometry {
     /// cloud gets its normals and covariances (kept for the local map).
     /// `coarse` adds the pyramid levels of a coarse-to-fine start.
     fn prepare_frame(&self, mut down: PointCloud, voxel_m: f32, coarse: bool) -> Result<(PointCloud, PreparedCloud)> {
-        let settings = if coarse { self.pyramid_settings(voxel_m) } else { self.prepare_settings(voxel_m) };
-        if let Some(noise) = self.stereo_noise(voxel_m) {
-            noise.annotate(&mut down, settings.neighbours_k)?;
-        }
-        let mut settings = settings;
+        let mut settings = if coarse { self.pyramid_settings(voxel_m) } else { self.prepare_settings(voxel_m) };
         if self.point_to_point() && !coarse {
             // Already sampled; a voxel pass would put the points back on the grid's lattice.
             settings.voxel_m = None;
+        }
+        if let Some(noise) = self.stereo_noise(voxel_m) {
+            noise.annotate(&mut down, settings.neighbours_k)?;
         }
         let prepared = PreparedCloud::new(&down, &keeping_geometry(&down, settings))?;
         Ok((down, prepared))
@@ -430,7 +420,7 @@ impl StereoOdometry {
     /// voxel grid form a lattice, which point-to-point matches best unmoved (the synthetic
     /// rooms' frames then registered as standing still).
     fn point_to_point(&self) -> bool {
-        matches!(self.settings.method, Method::PointToPointSvd | Method::PointToPointGaussNewton)
+        self.settings.method.is_point_to_point()
     }
 
     fn prepare_settings(&self, voxel_m: f32) -> PrepareSettings {
