@@ -130,7 +130,7 @@ pub fn run(args: RegisterArgs) -> anyhow::Result<()> {
         ..RegistrationSettings::default()
     };
     let start = Instant::now();
-    let prepared_source = PreparedCloud::named(&source, &prepare, "source")?;
+    let prepared_source = PreparedCloud::named(&source, &prepare.for_source_of(&settings), "source")?;
     let prepared_target = PreparedCloud::named(&target, &prepare, "target")?;
     let prepare_ms = start.elapsed().as_secs_f64() * 1e3;
     let result = register(&prepared_source, &prepared_target, &init, &settings)?;

@@ -228,7 +228,7 @@ pub fn register<'py>(
     };
     let (s, t) = (source.get(), target.get());
     let out = py.detach(|| -> slam_icp::Result<PyRegistration> {
-        let ps = PreparedCloud::named(s, &prepare, "source")?;
+        let ps = PreparedCloud::named(s, &prepare.for_source_of(&settings), "source")?;
         let pt = PreparedCloud::named(t, &prepare, "target")?;
         let inner = slam_icp::register(&ps, &pt, &init, &settings)?;
         Ok(PyRegistration { inner, source_points_used: ps.len(), target_points_used: pt.len() })

@@ -549,7 +549,8 @@ pub fn register_with_workspace(
     })
 }
 
-/// One call: prepares both clouds with `prepare` and registers them.
+/// One call: prepares the target with `prepare`, the source with only what the registration
+/// reads from it ([`PrepareSettings::for_source_of`]), and registers them.
 pub fn register_clouds(
     source: &PointCloud,
     target: &PointCloud,
@@ -557,7 +558,7 @@ pub fn register_clouds(
     prepare: &PrepareSettings,
     settings: &RegistrationSettings,
 ) -> Result<Registration> {
-    let s = PreparedCloud::named(source, prepare, "source")?;
+    let s = PreparedCloud::named(source, &prepare.for_source_of(settings), "source")?;
     let t = PreparedCloud::named(target, prepare, "target")?;
     register(&s, &t, initial_guess, settings)
 }

@@ -35,6 +35,23 @@ impl Default for PrepareSettings {
     }
 }
 
+impl PrepareSettings {
+    /// These settings reduced to what a cloud used only as the source of `registration` must
+    /// carry: a source needs normals only for normal rejection, covariances only for GICP and
+    /// colours only for colour rejection or weighting (point-to-plane reads the target's
+    /// normals alone). For one-off registrations; a cloud that will later be a target (the
+    /// odometry's frames) keeps the full settings.
+    pub fn for_source_of(&self, registration: &RegistrationSettings) -> Self {
+        let colour_used = registration.rejection.colour_hs || registration.colour_weight_sigma.is_some();
+        Self {
+            normals: self.normals && registration.rejection.normal_max_angle_rad.is_some(),
+            covariances: self.covariances && registration.method == Method::Gicp,
+            colour: self.colour && colour_used,
+            ..self.clone()
+        }
+    }
+}
+
 /// The error model being minimised.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Method {

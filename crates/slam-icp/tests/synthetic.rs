@@ -166,3 +166,37 @@ fn a_pyramid_widens_the_basin() {
     // Voxel centroids differ between the clouds, so the bound is a fraction of a voxel.
     assert!(rot < 5e-3 && trans < 5e-3, "pyramid: {rot} rad {trans} m");
 }
+
+#[test]
+fn one_off_registration_prepares_only_what_the_source_is_read_for() {
+    let target_cloud = bumpy_surface(40, 5);
+    let truth = random_transform(0.05, 0.03, 11);
+    let mut source_cloud = target_cloud.clone();
+    source_cloud.transform(&truth.inverse());
+    let prep = PrepareSettings::default();
+    let target = PreparedCloud::new(&target_cloud, &prep).unwrap();
+    let full_source = PreparedCloud::new(&source_cloud, &prep).unwrap();
+    for method in METHODS {
+        let s = fine_settings(method);
+        let lean = prep.for_source_of(&s);
+        // Point-to-plane reads the target's normals only; GICP both clouds' covariances.
+        assert!(!lean.normals && !lean.colour, "{method:?}: {lean:?}");
+        assert_eq!(lean.covariances, method == Method::Gicp, "{method:?}");
+        let one_off = register_clouds(&source_cloud, &target_cloud, &Isometry3::identity(), &prep, &s).unwrap();
+        let reused = register(&full_source, &target, &Isometry3::identity(), &s).unwrap();
+        assert_eq!(
+            one_off.T_target_source, reused.T_target_source,
+            "{method:?}: the skipped attributes changed the pose"
+        );
+        assert_eq!(one_off.iterations, reused.iterations, "{method:?}");
+    }
+    // Rejections and weights that read the source keep what they read.
+    let s = RegistrationSettings {
+        rejection: Rejection { colour_hs: true, normal_max_angle_rad: Some(0.5), ..Rejection::default() },
+        ..fine_settings(Method::PointToPlane)
+    };
+    let lean = prep.for_source_of(&s);
+    assert!(lean.normals && lean.colour && !lean.covariances, "{lean:?}");
+    let weighted = RegistrationSettings { colour_weight_sigma: Some(0.2), ..fine_settings(Method::Gicp) };
+    assert!(prep.for_source_of(&weighted).colour);
+}
