@@ -4,7 +4,9 @@
 Runs (1 and 2 threads) the peers' whole registration call (downsampling, normals or
 covariances, kd-tree, ICP) and ours (crates/slam-icp/examples/register_bench.rs, built in
 release mode), then prints one table, and a convergence-basin table on the bunny pair.
-Usage: python3 benches/icp_peers.py [--data DIR] [--repeat 5] [--rounds 3] [--basin 100]
+Cases: the Velodyne pair (0.25 and 0.1 m voxels), the bunny, and consecutive clouds made by our own
+disparity + cloud stages from a KITTI pair and a slam-sim lateral pair (ground-truth relative poses).
+Usage: python3 benches/icp_peers.py [--data DIR] [--repeat 5] [--rounds 3] [--basin 100] [--only kitti-stereo,...]
 """
 import argparse, json, os, subprocess, sys, tempfile, time
 
@@ -85,10 +87,33 @@ def offset(rng, max_deg, max_m):
     t[:3, 3] = d * rng.uniform(0, max_m)
     return t
 
+def kitti_poses(path):
+    return [np.vstack([row.reshape(3, 4), [0, 0, 0, 1]]) for row in np.loadtxt(path)]
+
+def stereo_pair_case(name, folder, rig, frame, voxel, max_corr, out_dir, max_depth=None):
+    """Clouds of frames `frame` (target) and `frame + 1` (source) made by our disparity and cloud
+    stages (`slam-rs cloud`, full density, 128 disparities), the ground-truth relative pose as the
+    reference and the previous frame's motion (constant velocity, as the odometry predicts) as the
+    initial guess."""
+    exe = os.path.join(ROOT, "target", "release", "slam-rs")
+    paths = []
+    for f in (frame + 1, frame):
+        image = f"{f:06d}.png"
+        out = os.path.join(out_dir, f"{name}_{f:06d}.ply")
+        cmd = [exe, "cloud", os.path.join(folder, "image_l", image), os.path.join(folder, "image_r", image),
+               "--rig", rig, "--num-disparities", "128", "--out", out]
+        if max_depth:
+            cmd += ["--max-depth", str(max_depth)]
+        subprocess.check_call(cmd, stdout=subprocess.DEVNULL)
+        paths.append(out)
+    poses = kitti_poses(os.path.join(folder, "poses.txt"))
+    ref = np.linalg.inv(poses[frame]) @ poses[frame + 1]
+    init = np.linalg.inv(poses[frame - 1]) @ poses[frame]
+    return (name, tuple(paths), voxel, max_corr, init, ref)
+
 def measure_round(cases, repeat, rows):
     """One pass over every cell, appending one row per library and cell to `rows`."""
-    for name, folder, voxel, max_corr, init, ref in cases:
-        src, tgt = (os.path.join(folder, f) for f in (("source.ply", "target.ply") if name == "velodyne" else ("bun045.ply", "bun000.ply")))
+    for name, (src, tgt), voxel, max_corr, init, ref in cases:
         sp, tp = load(src), load(tgt)
         for method, sg_kind, o3d_kind in [("p2p_svd", "ICP", "p2p"), ("p2p_gn", "ICP", None), ("plane", "PLANE_ICP", "plane"), ("gicp", "GICP", None)]:
             for threads in (1, 2):
@@ -107,15 +132,34 @@ def main():
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--rounds", type=int, default=3, help="passes over the table; each cell reports the medians")
     ap.add_argument("--basin", type=int, default=100)
+    ap.add_argument("--only", default="", help="comma-separated datasets to time (velodyne, bunny, kitti-stereo, sim-lateral)")
     args = ap.parse_args()
     subprocess.check_call(["cargo", "build", "--release", "-q", "-p", "slam-icp", "--example", "register_bench"], cwd=ROOT)
+    subprocess.check_call(["cargo", "build", "--release", "-q", "--bin", "slam-rs"], cwd=ROOT)
     vel = os.path.join(args.data, "clouds", "velodyne_pair")
     bun = os.path.join(args.data, "clouds", "bunny")
     vel_ref = np.loadtxt(os.path.join(vel, "T_target_source.txt"))
     bun_ref = bunny_reference()
     bun_init = bun_ref @ offset(np.random.default_rng(1), 10.0, 0.01)
-    cases = [("velodyne", vel, 0.25, 1.0, np.eye(4), vel_ref), ("velodyne", vel, 0.1, 1.0, np.eye(4), vel_ref),
-             ("bunny", bun, 0.002, 0.01, bun_init, bun_ref)]
+    vel_files = tuple(os.path.join(vel, f) for f in ("source.ply", "target.ply"))
+    bun_files = tuple(os.path.join(bun, f) for f in ("bun045.ply", "bun000.ply"))
+    cases = [("velodyne", vel_files, 0.25, 1.0, np.eye(4), vel_ref), ("velodyne", vel_files, 0.1, 1.0, np.eye(4), vel_ref),
+             ("bunny", bun_files, 0.002, 0.01, bun_init, bun_ref)]
+    stereo_dir = tempfile.mkdtemp(prefix="icp_stereo_clouds_")
+    kitti = os.path.join(args.data, "kitti", "straight_51")
+    # KITTI: the pipeline's depth limit (disparity >= 15 px) and about its voxel (0.22 m).
+    cases.append(stereo_pair_case("kitti-stereo", kitti, os.path.join(kitti, "calib.txt"), 10, 0.25, 1.0, stereo_dir,
+                                  max_depth=25.3))
+    sim = os.path.join(stereo_dir, "sim_lateral")
+    subprocess.check_call([os.path.join(ROOT, "target", "release", "slam-rs"), "simulate", "lateral", "--frames", "12", "--width", "320", "--height", "240",
+                           "--out", sim], stdout=subprocess.DEVNULL)
+    # slam-sim lateral at 320x240 (about the point count of the 640x480 pipeline, which back-projects every 2nd pixel):
+    # 2.7 cm per frame in a room 1-4 m deep; the pipeline's voxel there is about 4 cm.
+    cases.append(stereo_pair_case("sim-lateral", sim, os.path.join(sim, "rig.toml"), 10, 0.04, 0.2, stereo_dir))
+    for _, files, *_ in cases[3:]:
+        print(f"{os.path.basename(files[0])}: {len(load(files[0]))} points, {os.path.basename(files[1])}: {len(load(files[1]))}")
+    if args.only:
+        cases = [c for c in cases if c[0] in args.only.split(",")]
     rows = []
     for _ in range(args.rounds):
         measure_round(cases, args.repeat, rows)
