@@ -66,3 +66,48 @@ fn simulated_sequence_reads_back_and_matches_its_ground_truth() {
     assert!(bad2 < 5.0 && density > 60.0, "bad-2 {bad2}% density {density}%");
     assert!(png.is_file());
 }
+
+#[test]
+fn run_follows_an_external_odometry_by_frame_index_and_by_time() {
+    // The renderer's poses as the odometry: a KITTI file (matched by frame index) and the same
+    // poses as a TUM file on the frames' time stamps (matched by time, interpolated).
+    let dir = tempfile::tempdir().unwrap();
+    let seq_dir = dir.path().join("lateral");
+    let seq = seq_dir.to_str().unwrap();
+    slam_rs(&["simulate", "lateral", "--out", seq, "--frames", "8", "--width", "320", "--height", "240", "--json"]);
+    let mut source = slam_camera::open_kitti(&seq_dir).unwrap();
+    let poses = source.ground_truth().unwrap().to_vec();
+    let times: Vec<f64> = source.by_ref().map(|f| f.unwrap().timestamp_s).collect();
+    assert_eq!(times.len(), 8);
+    let tum = dir.path().join("odometry_tum.txt");
+    Trajectory { timestamps_s: times, poses }.write(&tum, slam_camera::TrajectoryFormat::Tum).unwrap();
+    let kitti = seq_dir.join("poses.txt");
+    for (odometry, label) in [(kitti.to_str().unwrap(), "KITTI"), (tum.to_str().unwrap(), "TUM")] {
+        let out = dir.path().join(format!("run_{label}"));
+        let summary = slam_rs(&["run", seq, "--odometry", odometry, "--out", out.to_str().unwrap(), "--json"]);
+        // Every frame after the first is predicted by the odometry.
+        assert_eq!(summary["motion_prior_frames"], 7, "{label}: {summary}");
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+        let flags: Vec<bool> = report["per_frame"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f["flags"]["motion_prior"].as_bool().unwrap())
+            .collect();
+        assert_eq!(flags, [false, true, true, true, true, true, true, true], "{label}");
+        // 2 m in 8 frames of 29 cm (crossing a gap that constant velocity cannot is the
+        // odometry crate's test; here the lookups and the report are).
+        let final_m = summary["metrics"]["final_pose"]["translation_m"].as_f64().unwrap();
+        assert!(final_m < 0.05, "{label}: final pose {final_m} m off after 2 m");
+    }
+    // A file that does not parse is an error that names it.
+    let bad = dir.path().join("bad.txt");
+    std::fs::write(&bad, "1 2 3\n").unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_slam-rs"))
+        .args(["run", seq, "--odometry", bad.to_str().unwrap(), "--out", dir.path().join("bad").to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("bad.txt"), "{}", String::from_utf8_lossy(&out.stderr));
+}

@@ -11,7 +11,7 @@ use slam_camera::{Pose, Prefetched, StereoSource, Trajectory};
 use slam_icp::Method;
 use slam_map::metrics::{EvalSettings, evaluate};
 use slam_map::occupancy::{CellState, OccupancyGrid, OccupancySettings};
-use slam_map::odometry::{FrameReport, OdometrySettings, StereoOdometry};
+use slam_map::odometry::{FrameReport, MotionPrior, OdometrySettings, StereoOdometry};
 use slam_map::voxel_map::ExportFilter;
 
 use super::input::{InputArgs, open_source};
@@ -61,6 +61,13 @@ pub struct RunArgs {
     /// Ground-truth trajectory (TUM or KITTI) to evaluate against; default: the input's own.
     #[arg(long)]
     pub gt: Option<PathBuf>,
+    /// External odometry of the camera (wheel odometry, an IMU; TUM or KITTI trajectory in the
+    /// camera frame): each frame is predicted by its motion since the previous frame instead of
+    /// by constant velocity, and a failed registration keeps that motion. KITTI files are
+    /// matched by frame index, TUM files by time stamp (interpolated); frames outside the file
+    /// fall back to constant velocity.
+    #[arg(long)]
+    pub odometry: Option<PathBuf>,
     /// Also write every frame's cloud as registered (camera frame, before downsampling) to
     /// this folder as `NNNNNN.ply`, e.g. to run another odometry on the same clouds.
     #[arg(long)]
@@ -114,6 +121,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     };
     settings.matcher.num_disparities = args.num_disparities.unwrap_or(auto_disp);
     let mut odometry = StereoOdometry::new(rig, settings.clone())?;
+    let mut motion_prior = args.odometry.as_deref().map(MotionPrior::read).transpose()?;
     let total = source.frame_count();
     let bar = crate::output::progress(total.unwrap_or(0) as u64, "frames", args.json);
     let mut reports: Vec<FrameReport> = Vec::new();
@@ -135,7 +143,9 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
                 continue;
             }
         };
-        let report = odometry.process(&frame).with_context(|| format!("frame {}", frame.index))?;
+        let prior = motion_prior.as_mut().and_then(|p| p.next_motion(&frame));
+        let report =
+            odometry.process_with_prior(&frame, prior.as_ref()).with_context(|| format!("frame {}", frame.index))?;
         if let Some(dir) = &args.export_clouds {
             slam_cloud::io::write_cloud(&dir.join(format!("{:06}.ply", frame.index)), odometry.last_cloud())?;
         }
@@ -212,6 +222,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         "final_map_ms": map_ms,
         "keyframes": odometry.keyframes().len(), "loop_closures": odometry.loop_closures(),
         "failed_registrations": reports.iter().filter(|r| r.flags.registration_failed).count(),
+        "motion_prior_frames": reports.iter().filter(|r| r.flags.motion_prior).count(),
         "map_points": map_cloud.len(), "map_voxels": voxel_map.voxel_count(), "map_memory_bytes": voxel_map.memory_bytes(),
         "metrics": metrics,
     });

@@ -157,6 +157,7 @@ impl ToPyErr for slam_map::Error {
         match self {
             E::Io { .. } | E::ImageWrite { .. } => Kind::DataFile,
             E::Solver { .. } => Kind::Slam,
+            E::Camera(e) => e.kind(),
             _ => Kind::InvalidInput,
         }
     }

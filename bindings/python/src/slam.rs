@@ -10,11 +10,13 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use slam_camera::{Pose, StereoFrame, StereoRig, StereoSource, Trajectory, TrajectoryFormat};
 use slam_icp::RobustKernel;
-use slam_map::odometry::{FrameReport, OdometrySettings, StereoOdometry};
+use slam_map::odometry::{FrameReport, MotionPrior, OdometrySettings, StereoOdometry};
 use slam_map::voxel_map::ExportFilter;
 use slam_map::{EvalSettings, TrajectoryMetrics};
 
-use crate::arrays::{flat_to_array2, frame_image_from_array, pose_to_array, poses_to_array, vec_to_array1};
+use crate::arrays::{
+    flat_to_array2, frame_image_from_array, pose_from_array, pose_to_array, poses_to_array, vec_to_array1,
+};
 use crate::cloud::PyPointCloud;
 use crate::datasets::{PyStereoRig, PyStereoSequence};
 use crate::error::{Kind, PyResultExt, invalid, new_err};
@@ -160,21 +162,28 @@ impl PySlam {
     /// Processes the next stereo pair (GIL released); returns the frame report as a dict:
     /// `index`, `timestamp_s`, `pose` (`(4, 4)` T_world_camera before later loop closures),
     /// `points`, `registration_points`, `fitness`, `rmse_m`, `iterations`, `flags`, `timings`.
-    /// `timestamp` defaults to the frame index.
-    #[pyo3(signature = (left, right, timestamp=None))]
+    /// `timestamp` defaults to the frame index. `prior` (`(4, 4)`, optional) is an external
+    /// odometry's camera motion since the previous frame, `T_previous_current` (wheel odometry,
+    /// an IMU): it replaces the constant-velocity prediction (`flags["motion_prior"]`).
+    #[pyo3(signature = (left, right, timestamp=None, prior=None))]
     fn process<'py>(
         &mut self,
         py: Python<'py>,
         left: &Bound<'py, PyAny>,
         right: &Bound<'py, PyAny>,
         timestamp: Option<f64>,
+        prior: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let l = frame_image_from_array(left, "left")?;
         let r = frame_image_from_array(right, "right")?;
+        let prior = match prior {
+            Some(p) if !p.is_none() => Some(pose_from_array(p, "prior")?),
+            _ => None,
+        };
         let index = self.next_index;
         let frame = StereoFrame::new(index, timestamp.unwrap_or(index as f64), l, r).py()?;
         let odometry = &mut self.inner;
-        let report = py.detach(|| odometry.process(&frame)).py()?;
+        let report = py.detach(|| odometry.process_with_prior(&frame, prior.as_ref())).py()?;
         self.next_index += 1;
         report_to_py(py, &report)
     }
@@ -244,6 +253,7 @@ fn run_source(
     source: &mut dyn StereoSource,
     settings: OdometrySettings,
     max_frames: Option<usize>,
+    mut prior: Option<MotionPrior>,
 ) -> slam_map::Result<RunOutput> {
     let ground_truth: Option<Vec<Pose>> = source.ground_truth().map(<[Pose]>::to_vec);
     let mut odometry = StereoOdometry::new(*source.rig(), settings)?;
@@ -252,7 +262,10 @@ fn run_source(
     let start = Instant::now();
     for item in (&mut *source).take(max_frames.unwrap_or(usize::MAX)) {
         match item {
-            Ok(frame) => reports.push(odometry.process(&frame)?),
+            Ok(frame) => {
+                let motion = prior.as_mut().and_then(|p| p.next_motion(&frame));
+                reports.push(odometry.process_with_prior(&frame, motion.as_ref())?);
+            }
             Err(e) => skipped.push(e.to_string()),
         }
     }
@@ -328,10 +341,10 @@ fn open_input(input: &Bound<'_, PyAny>) -> PyResult<Box<dyn StereoSource>> {
 /// (`PointCloud`), `per_frame` (list of frame reports), `keyframes`, `loop_closures`,
 /// `voxel_m`, `num_disparities`, `wall_s`, `frames_per_s`, `skipped_frames`, and `metrics`
 /// (as `evaluate_trajectory`, against the input's ground truth re-anchored at the first frame)
-/// or None.
+/// or None. `odometry`: an external odometry's trajectory file (as `slam-rs run --odometry`).
 #[pyfunction]
 #[pyo3(signature = (input, out=None, *, method="gicp", voxel=None, max_depth=None, num_disparities=None,
-    loop_closure=true, max_frames=None, huber=0.5, disparity_offset=0.0, depth_taper=0.0))]
+    loop_closure=true, max_frames=None, huber=0.5, disparity_offset=0.0, depth_taper=0.0, odometry=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn run<'py>(
     py: Python<'py>,
@@ -346,7 +359,9 @@ pub fn run<'py>(
     huber: f64,
     disparity_offset: f64,
     depth_taper: f32,
+    odometry: Option<PathBuf>,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let prior = odometry.as_deref().map(MotionPrior::read).transpose().py()?;
     // Frames are read and decoded on a thread of their own, ahead of the odometry.
     let mut source = slam_camera::Prefetched::new(open_input(input)?, slam_camera::Prefetched::DEFAULT_DEPTH).py()?;
     let defaults = OdometrySettings::default();
@@ -363,7 +378,7 @@ pub fn run<'py>(
         Refinements { huber, disparity_offset, depth_taper },
     )?;
     let num_disparities = s.matcher.num_disparities;
-    let result = py.detach(|| run_source(&mut source, s, max_frames)).py()?;
+    let result = py.detach(|| run_source(&mut source, s, max_frames, prior)).py()?;
     if result.reports.is_empty() {
         return Err(invalid(format!("input: no frame could be processed ({} skipped)", result.skipped.len())));
     }

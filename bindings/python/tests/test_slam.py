@@ -32,6 +32,40 @@ def test_slam_frame_by_frame_tracks_ground_truth(lateral):
         slam.process(np.zeros((10, 10), np.uint8), np.zeros((10, 10), np.uint8))
 
 
+def test_motion_prior_replaces_constant_velocity_across_a_gap():
+    # Frames 0-5, then 30-35 of the lateral run (a 0.64 m jump): constant velocity predicts
+    # one 2.7 cm step; the true motion as the prior carries the odometry across.
+    seq = slam_rs.simulate("lateral", width=320, height=240)
+    frames = list(range(6)) + list(range(30, 36))
+    errors = {}
+    for use_prior in (False, True):
+        slam = slam_rs.Slam(seq.rig, loop_closure=False)
+        previous = None
+        for i in frames:
+            f = seq[i]
+            prior = np.linalg.inv(seq.poses[previous]) @ seq.poses[i] if use_prior and previous is not None else None
+            report = slam.process(f.left, f.right, timestamp=f.timestamp, prior=prior)
+            assert report["flags"]["motion_prior"] == (prior is not None)
+            previous = i
+        truth = np.linalg.inv(seq.poses[frames[0]]) @ seq.poses[frames[-1]]
+        errors[use_prior] = np.linalg.norm(slam.trajectory[-1][:3, 3] - truth[:3, 3])
+    assert errors[True] < 0.03 and errors[False] > 0.15, errors
+    slam = slam_rs.Slam(seq.rig)
+    with pytest.raises(slam_rs.InvalidInputError):
+        slam.process(seq[0].left, seq[0].right, prior=np.full((4, 4), np.nan))
+
+
+def test_run_takes_an_odometry_file(lateral, tmp_path):
+    odometry = tmp_path / "odometry.txt"
+    # TUM: matched by the frames' time stamps.
+    slam_rs.write_trajectory(odometry, lateral.poses, timestamps=[f.timestamp for f in lateral])
+    result = slam_rs.run(lateral, odometry=odometry, loop_closure=False)
+    assert [f["flags"]["motion_prior"] for f in result["per_frame"]] == [False] + [True] * 7
+    assert result["metrics"]["ate"]["translation_m"]["rmse"] < 0.05
+    with pytest.raises(slam_rs.DataFileError):
+        slam_rs.run(lateral, odometry=tmp_path / "missing.txt")
+
+
 def test_run_writes_outputs_and_evaluates(lateral, tmp_path):
     result = slam_rs.run(lateral, out=tmp_path, loop_closure=False)
     assert result["frames"] == 8 and result["trajectory"].shape == (8, 4, 4)

@@ -27,6 +27,10 @@ pub enum TrajectoryFormat {
 }
 
 impl Trajectory {
+    /// How far outside its first and last time stamps [`Trajectory::pose_at_time`] still
+    /// answers with the end pose, seconds.
+    pub const TIME_TOLERANCE_S: f64 = 1e-6;
+
     /// A trajectory of poses at times 0, 1, 2, ... seconds.
     pub fn from_poses(poses: Vec<Pose>) -> Self {
         Self { timestamps_s: (0..poses.len()).map(|i| i as f64).collect(), poses }
@@ -156,6 +160,41 @@ impl Trajectory {
         };
         Self { timestamps_s: self.timestamps_s.clone(), poses: self.poses.iter().map(|p| first_inv * p).collect() }
     }
+
+    /// The pose at time `t_s`, interpolated between the two samples around it (translation
+    /// linearly, rotation by slerp); `None` outside the covered time span (give or take
+    /// [`Self::TIME_TOLERANCE_S`], what a file's printed time stamps round away) or where the
+    /// times are not increasing there. For odometry recorded at another rate than the frames.
+    pub fn pose_at_time(&self, t_s: f64) -> Option<Pose> {
+        let times = &self.timestamps_s;
+        if times.len() != self.poses.len() || !t_s.is_finite() {
+            return None;
+        }
+        let (&first, &last) = (times.first()?, times.last()?);
+        let t_s = if (first - Self::TIME_TOLERANCE_S..first).contains(&t_s) {
+            first
+        } else if t_s > last && t_s <= last + Self::TIME_TOLERANCE_S {
+            last
+        } else {
+            t_s
+        };
+        // The first sample at or after t.
+        let after = times.partition_point(|&x| x < t_s);
+        let b = *self.poses.get(after)?;
+        let tb = *times.get(after)?;
+        if tb == t_s {
+            return Some(b);
+        }
+        let before = after.checked_sub(1)?;
+        let (a, ta) = (*self.poses.get(before)?, *times.get(before)?);
+        if tb <= ta {
+            return None;
+        }
+        let f = (t_s - ta) / (tb - ta);
+        let translation = a.translation.vector.lerp(&b.translation.vector, f);
+        let rotation = a.rotation.try_slerp(&b.rotation, f, 1e-12).unwrap_or(a.rotation);
+        Some(Pose::from_parts(translation.into(), rotation))
+    }
 }
 
 /// Calls `f(line_number, values)` for every non-blank, non-comment line of `path`, which must
@@ -188,6 +227,24 @@ fn for_each_row(path: &Path, columns: usize, mut f: impl FnMut(usize, &[f64]) ->
 mod tests {
     use super::*;
     use nalgebra::Vector3;
+
+    #[test]
+    fn pose_at_time_interpolates_between_samples_and_refuses_outside() {
+        let a = Pose::from_parts(Translation3::new(0.0, 0.0, 0.0), UnitQuaternion::identity());
+        let b = Pose::from_parts(Translation3::new(2.0, 0.0, -4.0), UnitQuaternion::from_euler_angles(0.0, 0.4, 0.0));
+        let traj = Trajectory { timestamps_s: vec![10.0, 12.0], poses: vec![a, b] };
+        let mid = traj.pose_at_time(10.5).unwrap();
+        assert!((mid.translation.vector - Vector3::new(0.5, 0.0, -1.0)).norm() < 1e-12);
+        assert!((mid.rotation.angle() - 0.1).abs() < 1e-12, "a quarter of the 0.4 rad turn");
+        assert_eq!(traj.pose_at_time(12.0), Some(b));
+        assert_eq!(traj.pose_at_time(10.0), Some(a));
+        assert_eq!(traj.pose_at_time(12.0 + 1e-9), Some(b), "printed time stamps round");
+        assert_eq!(traj.pose_at_time(9.99), None);
+        assert_eq!(traj.pose_at_time(12.01), None);
+        assert_eq!(traj.pose_at_time(f64::NAN), None);
+        let repeated = Trajectory { timestamps_s: vec![1.0, 1.0, 3.0], poses: vec![a, a, b] };
+        assert!(repeated.pose_at_time(2.0).is_some());
+    }
 
     fn sample() -> Trajectory {
         let poses = (0..5)

@@ -87,6 +87,9 @@ pub enum Error {
         /// The encoder's message.
         message: String,
     },
+    /// Reading camera data (an odometry trajectory file) failed.
+    #[error(transparent)]
+    Camera(#[from] slam_camera::Error),
     /// The disparity stage failed on a frame.
     #[error("disparity: {0}")]
     Disparity(#[from] slam_disparity::Error),

@@ -371,8 +371,12 @@ class Slam:
         disparity_offset: float = 0.0,
         depth_taper: float = 0.0,
     ) -> None: ...
-    def process(self, left: _Image, right: _Image, timestamp: Optional[float] = None) -> dict:
-        """Frame report: index, timestamp_s, pose (4, 4), points, fitness, rmse_m, flags, timings."""
+    def process(self, left: _Image, right: _Image, timestamp: Optional[float] = None,
+                prior: Optional[npt.ArrayLike] = None) -> dict:
+        """Frame report: index, timestamp_s, pose (4, 4), points, fitness, rmse_m, flags, timings.
+
+        `prior`: an external odometry's (4, 4) camera motion since the previous frame
+        (T_previous_current), used instead of the constant-velocity prediction."""
     @property
     def trajectory(self) -> npt.NDArray[np.float64]: ...
     @property
@@ -400,6 +404,10 @@ def run(
     huber: float = 0.5,
     disparity_offset: float = 0.0,
     depth_taper: float = 0.0,
+    odometry: Optional[_Path] = None,
 ) -> dict:
-    """The whole pipeline over a KITTI/stereo folder, a ROS 2 bag, "sim:<preset>" or a sequence object."""
+    """The whole pipeline over a KITTI/stereo folder, a ROS 2 bag, "sim:<preset>" or a sequence object.
+
+    `odometry`: an external odometry's camera trajectory (KITTI file: by frame index; TUM: by
+    time stamp), used as each frame's motion prior, like `slam-rs run --odometry`."""
 

@@ -7,6 +7,7 @@
 //! [`FrameReport`] and never becomes a keyframe, so it cannot corrupt the map.
 
 mod keyframes;
+mod motion_prior;
 mod settings;
 mod stereo_noise;
 
@@ -20,6 +21,7 @@ use slam_disparity::{DisparityImage, Matcher, MatcherParams, SpeckleFilter};
 use slam_icp::{Method, PrepareSettings, PreparedCloud, Registration, RegistrationSettings, RobustKernel, Workspace};
 
 pub use keyframes::Keyframe;
+pub use motion_prior::MotionPrior;
 pub use settings::OdometrySettings;
 pub use stereo_noise::StereoNoise;
 
@@ -58,6 +60,9 @@ pub struct FrameFlags {
     pub keyframe: bool,
     /// A loop closure was accepted at this frame and the pose graph optimised.
     pub loop_closure: bool,
+    /// The prediction came from an external motion prior (wheel odometry, an IMU), not from
+    /// the constant-velocity model (see [`StereoOdometry::process_with_prior`]).
+    pub motion_prior: bool,
 }
 
 /// The outcome of one frame.
@@ -449,9 +454,30 @@ impl StereoOdometry {
         }
     }
 
-    /// Processes the next frame of the sequence.
+    /// Processes the next frame of the sequence, predicted by constant velocity.
     pub fn process(&mut self, frame: &StereoFrame) -> Result<FrameReport> {
+        self.process_with_prior(frame, None)
+    }
+
+    /// Processes the next frame with an external motion prior: `motion_prior` is the camera's
+    /// motion since the previous processed frame, `T_previous_current` (wheel odometry or an
+    /// IMU, expressed in the camera frame). It replaces the constant-velocity prediction, so a
+    /// registration that fails keeps the prior's pose, and the coarse-to-fine start after a
+    /// failure is skipped. `None` is [`StereoOdometry::process`]. A non-finite prior is an error.
+    pub fn process_with_prior(
+        &mut self,
+        frame: &StereoFrame,
+        motion_prior: Option<&Isometry3<f64>>,
+    ) -> Result<FrameReport> {
         let start = Instant::now();
+        if let Some(prior) = motion_prior
+            && !prior.to_homogeneous().iter().all(|v| v.is_finite())
+        {
+            return Err(Error::InvalidSetting {
+                name: "motion_prior",
+                message: format!("frame {}: the motion prior has non-finite entries", frame.index),
+            });
+        }
         if (frame.width(), frame.height()) != (self.rig.width, self.rig.height) {
             return Err(Error::InvalidSetting {
                 name: "frame",
@@ -466,19 +492,29 @@ impl StereoOdometry {
             });
         }
         self.matcher.compute_into(&frame.left, &frame.right, &mut self.disparity)?;
-        self.process_disparity(frame, start)
+        self.process_disparity(frame, motion_prior, start)
     }
 
-    /// The rest of [`StereoOdometry::process`] once `self.disparity` holds the frame's disparity.
-    fn process_disparity(&mut self, frame: &StereoFrame, start: Instant) -> Result<FrameReport> {
+    /// The rest of [`StereoOdometry::process_with_prior`] once `self.disparity` holds the
+    /// frame's disparity.
+    fn process_disparity(
+        &mut self,
+        frame: &StereoFrame,
+        motion_prior: Option<&Isometry3<f64>>,
+        start: Instant,
+    ) -> Result<FrameReport> {
         let t_disparity = start.elapsed();
         let mut cloud = self.frame_cloud(frame)?;
         let voxel_m = match (self.voxel_m, self.max_depth_m) {
             (Some(v), Some(_)) => v,
             _ => self.resolve_scene_sizes(&mut cloud)?,
         };
-        let prediction = self.last_pose * self.velocity;
-        let mut flags = FrameFlags::default();
+        // The predicted motion since the previous frame: the prior when given (the first frame
+        // has no previous one), else constant velocity.
+        let prior = motion_prior.filter(|_| !self.frames.is_empty());
+        let step = prior.copied().unwrap_or(self.velocity);
+        let prediction = self.last_pose * step;
+        let mut flags = FrameFlags { motion_prior: prior.is_some(), ..FrameFlags::default() };
         let down = if cloud.is_empty() {
             PointCloud::default()
         } else {
@@ -508,7 +544,7 @@ impl StereoOdometry {
         // No measured velocity (the start, after a failure): the prediction may be several voxels
         // off, and a robust kernel narrows the basin (large residuals stop pulling), so the frame
         // first converges coarse to fine (4, 2, 1 voxels) without the kernel, then refines.
-        let coarse_start = self.tracked_frames < 2;
+        let coarse_start = self.tracked_frames < 2 && prior.is_none();
         if coarse_start && self.target.is_some() {
             self.ensure_coarse_target(voxel_m)?;
         }
@@ -538,7 +574,7 @@ impl StereoOdometry {
                 condition_ratio = reg.condition_ratio;
                 flags.low_fitness = reg.low_fitness;
                 let plausible = (prediction.inverse() * reg.T_target_source).translation.vector.norm()
-                    < 10.0 * f64::from(voxel_m) + 2.0 * self.velocity.translation.vector.norm();
+                    < 10.0 * f64::from(voxel_m) + 2.0 * step.translation.vector.norm();
                 if reg.degenerate || reg.low_fitness || !plausible {
                     flags.registration_failed = true;
                     (prediction, reg.fitness, reg.rmse_m, reg.iterations, None)
@@ -786,6 +822,7 @@ impl StereoOdometry {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::{UnitQuaternion, Vector3};
     use slam_sim::{Preset, SimConfig};
 
     /// Runs the first `frames` frames of a preset (`seed` picks the scene) at 320x240.
@@ -814,7 +851,7 @@ mod tests {
             let truth: Vec<f32> = sim.disparity_px.iter().map(|d| d + shift_px).collect();
             let frame = sim.into_stereo_frame().unwrap();
             odo.disparity = DisparityImage { width: frame.width(), height: frame.height(), data_px: truth };
-            let report = odo.process_disparity(&frame, Instant::now()).unwrap();
+            let report = odo.process_disparity(&frame, None, Instant::now()).unwrap();
             let error = (first_inv * seq.poses()[i]).inverse() * report.T_world_camera;
             worst = worst.max(error.translation.vector.norm());
         }
@@ -842,6 +879,84 @@ mod tests {
             eprintln!("{method:?}: {:.1} mm after {:.0} mm", error * 1e3, path * 1e3);
             assert!(path > 0.5 && error < 0.2 * path, "{method:?}: {error} m off after {path} m");
         }
+    }
+
+    /// Runs the lateral room at 320x240 over `frames`, with the motion prior `prior(a, b)`
+    /// between consecutive processed frames `a` and `b` (`None`: constant velocity); returns the
+    /// final pose error, metres, and the path, metres.
+    fn lateral_with_prior(
+        frames: &[usize],
+        prior: impl Fn(usize, usize) -> Option<Isometry3<f64>>,
+    ) -> (f64, f64, Vec<FrameFlags>) {
+        let config = SimConfig { width: 320, height: 240, seed: 42, ..SimConfig::default() };
+        let seq = Preset::Lateral.sequence(&config).unwrap();
+        let settings = OdometrySettings { loop_closure: false, ..OdometrySettings::default() };
+        let mut odo = StereoOdometry::new(*seq.rig(), settings).unwrap();
+        let mut last = Isometry3::identity();
+        let mut flags = Vec::new();
+        let mut previous: Option<usize> = None;
+        for &i in frames {
+            let frame = seq.frame(i).unwrap().into_stereo_frame().unwrap();
+            let motion = previous.and_then(|a| prior(a, i));
+            let report = odo.process_with_prior(&frame, motion.as_ref()).unwrap();
+            last = report.T_world_camera;
+            flags.push(report.flags);
+            previous = Some(i);
+        }
+        let (first, end) = (frames[0], frames[frames.len() - 1]);
+        let truth = seq.poses()[first].inverse() * seq.poses()[end];
+        ((truth.inverse() * last).translation.vector.norm(), truth.translation.vector.norm(), flags)
+    }
+
+    #[test]
+    fn a_motion_prior_carries_the_odometry_across_a_gap_constant_velocity_cannot() {
+        // Frames 0-5, then 30-35: a 64 cm jump (about 13 voxels) that constant velocity predicts
+        // as 2.7 cm. With the true motion as the prior the jump is tracked; with a slipping
+        // wheel (15 % too long, 0.5 deg of extra yaw per step) the registration corrects it.
+        let frames: Vec<usize> = (0..6).chain(30..36).collect();
+        let config = SimConfig { width: 320, height: 240, seed: 42, ..SimConfig::default() };
+        let seq = Preset::Lateral.sequence(&config).unwrap();
+        let poses = seq.poses().to_vec();
+        let truth = |a: usize, b: usize| poses[a].inverse() * poses[b];
+        let (blind, path, _) = lateral_with_prior(&frames, |_, _| None);
+        let (exact, _, flags) = lateral_with_prior(&frames, |a, b| Some(truth(a, b)));
+        let slip = |a: usize, b: usize| {
+            let t = truth(a, b);
+            let yaw = UnitQuaternion::from_euler_angles(0.0, 0.5f64.to_radians(), 0.0);
+            Isometry3::from_parts((t.translation.vector * 1.15).into(), yaw * t.rotation)
+        };
+        let (slipping, _, _) = lateral_with_prior(&frames, |a, b| Some(slip(a, b)));
+        // The slipping odometry alone (dead reckoning).
+        let reckoned = frames.windows(2).fold(Isometry3::identity(), |pose, w| pose * slip(w[0], w[1]));
+        let reckoned_error =
+            (truth(frames[0], frames[frames.len() - 1]).inverse() * reckoned).translation.vector.norm();
+        eprintln!(
+            "after {:.0} mm: constant velocity {:.1} mm, exact prior {:.1} mm, slipping prior {:.1} mm \
+             (the slipping odometry alone: {:.1} mm)",
+            path * 1e3,
+            blind * 1e3,
+            exact * 1e3,
+            slipping * 1e3,
+            reckoned_error * 1e3
+        );
+        assert!(!flags[0].motion_prior && flags[1..].iter().all(|f| f.motion_prior), "{flags:?}");
+        assert!(exact < 0.02, "exact prior: {exact} m off after {path} m");
+        assert!(
+            slipping < 0.04 && slipping < 0.25 * reckoned_error,
+            "slipping prior: {slipping} m, alone {reckoned_error} m"
+        );
+        assert!(blind > 0.15, "constant velocity crossed the gap ({blind} m off): the test shows nothing");
+    }
+
+    #[test]
+    fn a_non_finite_motion_prior_is_an_error() {
+        let config = SimConfig { width: 160, height: 120, seed: 1, ..SimConfig::default() };
+        let seq = Preset::Lateral.sequence(&config).unwrap();
+        let mut odo = StereoOdometry::new(*seq.rig(), OdometrySettings::default()).unwrap();
+        let frame = seq.frame(0).unwrap().into_stereo_frame().unwrap();
+        let bad = Isometry3::from_parts(Vector3::new(f64::NAN, 0.0, 0.0).into(), UnitQuaternion::identity());
+        let err = odo.process_with_prior(&frame, Some(&bad)).unwrap_err();
+        assert!(err.to_string().contains("motion prior"), "{err}");
     }
 
     #[test]
