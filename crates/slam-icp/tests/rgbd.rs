@@ -16,9 +16,18 @@ fn read_pose(path: &Path) -> Isometry3<f64> {
     Isometry3::from_parts(Translation3::new(v[0], v[1], v[2]), q)
 }
 
+/// TUM fr1 intrinsics (fx, fy, cx, cy), depth PNG units per metre.
+const TUM_FR1: ([f32; 4], f32) = ([517.3, 516.5, 318.6, 255.3], 5000.0);
+/// ICL-NUIM intrinsics as the data README gives them (fy negative: its y axis points up).
+const ICL_NUIM: ([f32; 4], f32) = ([481.2, -480.0, 319.5, 239.5], 5000.0);
+
 /// Back-projects a 16-bit depth PNG (metres x 5000) with TUM fr1 intrinsics.
 fn cloud_from_depth(depth: &Path, colour: &Path) -> PointCloud {
-    let (fx, fy, cx, cy) = (517.3f32, 516.5f32, 318.6f32, 255.3f32);
+    cloud_from_depth_with(depth, colour, TUM_FR1)
+}
+
+/// Back-projects a 16-bit depth PNG with the given intrinsics and depth scale.
+fn cloud_from_depth_with(depth: &Path, colour: &Path, ([fx, fy, cx, cy], scale): ([f32; 4], f32)) -> PointCloud {
     let depth = image::open(depth).unwrap().into_luma16();
     let colour = image::open(colour).unwrap().into_rgb8();
     let mut positions = Vec::new();
@@ -27,7 +36,7 @@ fn cloud_from_depth(depth: &Path, colour: &Path) -> PointCloud {
         if d.0[0] == 0 {
             continue;
         }
-        let z = d.0[0] as f32 / 5000.0;
+        let z = d.0[0] as f32 / scale;
         positions.push(Point3::new((u as f32 - cx) * z / fx, (v as f32 - cy) * z / fy, z));
         colors.push(colour.get_pixel(u, v).0);
     }
@@ -72,6 +81,72 @@ fn tum_pair_matches_ground_truth_relative_pose() {
     for (method, colour_hs, rot, trans) in results {
         if matches!(method, Method::PointToPlane | Method::Gicp) {
             assert!(rot.to_degrees() < 1.0 && trans < 0.01, "{method:?} colour={colour_hs}: {rot} rad {trans} m");
+        }
+    }
+}
+
+/// Reads `pose.txt` of an RGB-D folder: one `tx ty tz qx qy qz qw` camera-to-world line per frame.
+fn read_poses(path: &Path) -> Vec<Isometry3<f64>> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| {
+            let v: Vec<f64> = l.split_whitespace().map(|s| s.parse().unwrap()).collect();
+            let q = UnitQuaternion::from_quaternion(Quaternion::new(v[6], v[3], v[4], v[5]));
+            Isometry3::from_parts(Translation3::new(v[0], v[1], v[2]), q)
+        })
+        .collect()
+}
+
+#[test]
+fn icl_nuim_pairs_with_and_without_colour_rejection() {
+    // The five ICL-NUIM frames are far apart (13-91 deg): the pairs are those whose source
+    // overlaps the target (45-98 % of its points within 5 cm at the ground truth; frame 3 sees
+    // only a corner of frame 1), each started from its ground-truth relative pose moved by
+    // 4 deg and 4 cm.
+    let Some(data) = data_dir() else { return };
+    let dir = data.join("rgbd/icl_nuim_5");
+    let poses = read_poses(&dir.join("pose.txt"));
+    let clouds: Vec<PointCloud> = (1..=5)
+        .map(|i| {
+            cloud_from_depth_with(&dir.join(format!("depth/{i}.png")), &dir.join(format!("color/{i}.png")), ICL_NUIM)
+        })
+        .collect();
+    let prep = PrepareSettings { voxel_m: Some(0.025), ..PrepareSettings::default() };
+    let prepared: Vec<PreparedCloud> = clouds.iter().map(|c| PreparedCloud::new(c, &prep).unwrap()).collect();
+    let offset = Isometry3::from_parts(
+        Translation3::new(0.04 / 3f64.sqrt(), -0.04 / 3f64.sqrt(), 0.04 / 3f64.sqrt()),
+        UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(1.0, 2.0, -2.0).normalize() * 4f64.to_radians()),
+    );
+    let base = RegistrationSettings { max_correspondence_m: 0.1, ..RegistrationSettings::default() };
+    for method in [Method::PointToPointSvd, Method::PointToPlane, Method::Gicp] {
+        for colour_hs in [false, true] {
+            let s = RegistrationSettings {
+                method,
+                rejection: Rejection { colour_hs, ..Rejection::default() },
+                ..base.clone()
+            };
+            let mut worst = (0.0f64, 0.0f64);
+            let mut line = String::new();
+            for (i, j) in [(0, 1), (0, 3), (0, 4), (1, 3), (1, 4), (3, 4)] {
+                let truth = poses[i].inverse() * poses[j];
+                let reg = register(&prepared[j], &prepared[i], &(truth * offset), &s).unwrap();
+                let (rot, trans) = pose_error(&reg.T_target_source, &truth);
+                line += &format!(" {}-{}: {:.2} deg {:.1} mm;", i + 1, j + 1, rot.to_degrees(), trans * 1e3);
+                worst = (worst.0.max(rot.to_degrees()), worst.1.max(trans));
+            }
+            eprintln!("{:>8} colour_hs={colour_hs:<5}:{line}", method.name());
+            if matches!(method, Method::PointToPlane | Method::Gicp) {
+                // Every method ends 0.3-1.15 deg from this ground truth on the same pairs (to
+                // within 0.05 deg of each other): the floor is the ground truth's. Bounds: half
+                // the starting rotation offset, and 5 cm without colour rejection. With it the
+                // rotations converge as well, but half of the pairs are gone and a translation
+                // can slide (GICP 1-2: 136 mm, point-to-plane 4-5: 42 mm; crate README): only
+                // the rotation is bounded there.
+                assert!(worst.0 < 2.0, "{method:?} colour={colour_hs}: worst {worst:?}");
+                assert!(colour_hs || worst.1 < 0.05, "{method:?}: worst {worst:?}");
+            }
         }
     }
 }
