@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use nalgebra::{Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuaternion};
 use serde_json::json;
-use slam_icp::{Method, PrepareSettings, PreparedCloud, RegistrationSettings, Rejection, register};
+use slam_icp::{Method, PrepareSettings, RegistrationSettings, Rejection, prepare_pair, register};
 
 /// Arguments of `slam-rs register`.
 #[derive(Debug, clap::Args)]
@@ -130,8 +130,7 @@ pub fn run(args: RegisterArgs) -> anyhow::Result<()> {
         ..RegistrationSettings::default()
     };
     let start = Instant::now();
-    let prepared_source = PreparedCloud::named(&source, &prepare.for_source_of(&settings), "source")?;
-    let prepared_target = PreparedCloud::named(&target, &prepare, "target")?;
+    let (prepared_source, prepared_target) = prepare_pair(&source, &target, &prepare, &settings)?;
     let prepare_ms = start.elapsed().as_secs_f64() * 1e3;
     let result = register(&prepared_source, &prepared_target, &init, &settings)?;
     let total_ms = start.elapsed().as_secs_f64() * 1e3;

@@ -4,7 +4,7 @@ use nalgebra::Isometry3;
 use numpy::{PyArray1, PyArray2};
 use pyo3::prelude::*;
 use slam_cloud::PointCloud;
-use slam_icp::{Method, PrepareSettings, PreparedCloud, Registration, RegistrationSettings, Rejection, RobustKernel};
+use slam_icp::{Method, PrepareSettings, Registration, RegistrationSettings, Rejection, RobustKernel};
 
 use crate::arrays::{flat_to_array2, points_from_array, pose_from_array, pose_to_array, vec_to_array1};
 use crate::cloud::PyPointCloud;
@@ -228,8 +228,7 @@ pub fn register<'py>(
     };
     let (s, t) = (source.get(), target.get());
     let out = py.detach(|| -> slam_icp::Result<PyRegistration> {
-        let ps = PreparedCloud::named(s, &prepare.for_source_of(&settings), "source")?;
-        let pt = PreparedCloud::named(t, &prepare, "target")?;
+        let (ps, pt) = slam_icp::prepare_pair(s, t, &prepare, &settings)?;
         let inner = slam_icp::register(&ps, &pt, &init, &settings)?;
         Ok(PyRegistration { inner, source_points_used: ps.len(), target_points_used: pt.len() })
     });

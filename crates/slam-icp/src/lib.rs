@@ -24,5 +24,5 @@ pub use error::{Error, Result};
 pub use kdtree::KdTree3;
 pub use kernel::RobustKernel;
 pub use prepare::{Level, PreparedCloud};
-pub use register::{Registration, Workspace, register, register_clouds, register_with_workspace};
+pub use register::{Registration, Workspace, prepare_pair, register, register_clouds, register_with_workspace};
 pub use settings::{Method, PrepareSettings, RegistrationSettings, Rejection};

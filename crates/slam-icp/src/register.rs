@@ -549,8 +549,25 @@ pub fn register_with_workspace(
     })
 }
 
-/// One call: prepares the target with `prepare`, the source with only what the registration
-/// reads from it ([`PrepareSettings::for_source_of`]), and registers them.
+/// Prepares a pair for one registration: the target with `prepare`, the source with only what
+/// `settings` reads from it ([`PrepareSettings::for_source_of`]). The two run side by side, so
+/// that their serial parts (voxel grid, ordering, trees) overlap when there is more than one
+/// thread.
+pub fn prepare_pair(
+    source: &PointCloud,
+    target: &PointCloud,
+    prepare: &PrepareSettings,
+    settings: &RegistrationSettings,
+) -> Result<(PreparedCloud, PreparedCloud)> {
+    let source_settings = prepare.for_source_of(settings);
+    let (s, t) = rayon::join(
+        || PreparedCloud::named(source, &source_settings, "source"),
+        || PreparedCloud::named(target, prepare, "target"),
+    );
+    Ok((s?, t?))
+}
+
+/// One call: [`prepare_pair`], then [`register`].
 pub fn register_clouds(
     source: &PointCloud,
     target: &PointCloud,
@@ -558,7 +575,6 @@ pub fn register_clouds(
     prepare: &PrepareSettings,
     settings: &RegistrationSettings,
 ) -> Result<Registration> {
-    let s = PreparedCloud::named(source, &prepare.for_source_of(settings), "source")?;
-    let t = PreparedCloud::named(target, prepare, "target")?;
+    let (s, t) = prepare_pair(source, target, prepare, settings)?;
     register(&s, &t, initial_guess, settings)
 }
