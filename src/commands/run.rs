@@ -52,6 +52,10 @@ pub struct RunArgs {
     /// stall the motion estimate (0: a hard cut).
     #[arg(long, default_value_t = OdometrySettings::default().depth_taper)]
     pub depth_taper: f32,
+    /// Also start a keyframe when fewer than this fraction of the frame's points overlap the
+    /// local map (0: keyframes by motion only, every 8 voxels or 10 degrees).
+    #[arg(long, default_value_t = OdometrySettings::default().keyframe_min_overlap)]
+    pub keyframe_overlap: f64,
     /// Disparities searched (default: fx * baseline / 3 m rounded up to 16, 64..=128).
     #[arg(long)]
     pub num_disparities: Option<u32>,
@@ -117,6 +121,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         kernel: if args.huber > 0.0 { slam_icp::RobustKernel::Huber(args.huber) } else { slam_icp::RobustKernel::None },
         loop_closure: !args.no_loop_closure,
         depth_taper: args.depth_taper,
+        keyframe_min_overlap: args.keyframe_overlap,
         ..OdometrySettings::default()
     };
     settings.matcher.num_disparities = args.num_disparities.unwrap_or(auto_disp);

@@ -215,6 +215,13 @@ impl StereoOdometry {
                 message: format!("{t} must be a fraction of the depth limit in [0, 1)"),
             });
         }
+        let overlap = settings.keyframe_min_overlap;
+        if !(0.0..=1.0).contains(&overlap) {
+            return Err(Error::InvalidSetting {
+                name: "keyframe_min_overlap",
+                message: format!("{overlap} must be a fraction of the frame's points in [0, 1]"),
+            });
+        }
         Ok(Self {
             rig,
             settings,
@@ -591,7 +598,8 @@ impl StereoOdometry {
                 let move_m = self.settings.keyframe_translation_m.unwrap_or(8.0 * f64::from(voxel_m));
                 !flags.registration_failed
                     && (delta.translation.vector.norm() > move_m
-                        || delta.rotation.angle().to_degrees() > self.settings.keyframe_rotation_deg)
+                        || delta.rotation.angle().to_degrees() > self.settings.keyframe_rotation_deg
+                        || fitness < self.settings.keyframe_min_overlap)
             }
         };
         if make_keyframe {
@@ -946,6 +954,31 @@ mod tests {
             "slipping prior: {slipping} m, alone {reckoned_error} m"
         );
         assert!(blind > 0.15, "constant velocity crossed the gap ({blind} m off): the test shows nothing");
+    }
+
+    #[test]
+    fn low_overlap_with_the_local_map_starts_a_keyframe() {
+        // The 2 m lateral run in eight frames of 29 cm (about 5 voxels): by motion alone a
+        // keyframe every 8 voxels; with an overlap threshold no frame can meet (1.0) every
+        // frame is one.
+        let config = SimConfig { width: 320, height: 240, seed: 3, frames: Some(8), ..SimConfig::default() };
+        let seq = Preset::Lateral.sequence(&config).unwrap();
+        let keyframes = |overlap: f64| {
+            let settings =
+                OdometrySettings { loop_closure: false, keyframe_min_overlap: overlap, ..OdometrySettings::default() };
+            let mut odo = StereoOdometry::new(*seq.rig(), settings).unwrap();
+            let reports: Vec<FrameReport> =
+                (0..8).map(|i| odo.process(&seq.frame(i).unwrap().into_stereo_frame().unwrap()).unwrap()).collect();
+            (reports.iter().filter(|r| r.flags.keyframe).count(), reports.iter().map(|r| r.fitness).fold(1.0, f64::min))
+        };
+        let (by_motion, lowest_fitness) = keyframes(0.0);
+        let (by_overlap, _) = keyframes(1.0);
+        assert!(lowest_fitness < 1.0);
+        assert_eq!(by_overlap, 8, "every frame overlaps the map by less than 100 %");
+        assert!(by_motion < by_overlap, "motion alone: {by_motion} keyframes");
+        let invalid = OdometrySettings { keyframe_min_overlap: 1.5, ..OdometrySettings::default() };
+        let err = StereoOdometry::new(*seq.rig(), invalid).unwrap_err();
+        assert!(err.to_string().contains("keyframe_min_overlap"), "{err}");
     }
 
     #[test]

@@ -48,6 +48,10 @@ pub struct OdometrySettings {
     pub keyframe_translation_m: Option<f64>,
     /// ... or this much rotation, degrees.
     pub keyframe_rotation_deg: f64,
+    /// ... or when the frame overlaps the local map this little: fewer than this fraction of
+    /// its registration points found a correspondence there (the registration's fitness), as
+    /// when turning towards unseen space. `0`: the motion thresholds only.
+    pub keyframe_min_overlap: f64,
     /// Registrations with a lower inlier ratio are failures (the prediction is kept).
     pub min_fitness: f64,
     /// Registrations whose information is this ill-conditioned are degenerate.
@@ -83,6 +87,7 @@ impl Default for OdometrySettings {
             local_map_keyframes: 5,
             keyframe_translation_m: None,
             keyframe_rotation_deg: 10.0,
+            keyframe_min_overlap: 0.0,
             min_fitness: 0.3,
             degenerate_ratio: 1e-3,
             loop_closure: true,
