@@ -151,7 +151,7 @@ def main():
     cases.append(stereo_pair_case("kitti-stereo", kitti, os.path.join(kitti, "calib.txt"), 10, 0.25, 1.0, stereo_dir,
                                   max_depth=25.3))
     sim = os.path.join(stereo_dir, "sim_lateral")
-    subprocess.check_call([os.path.join(ROOT, "target", "release", "slam-rs"), "simulate", "lateral", "--frames", "12", "--width", "320", "--height", "240",
+    subprocess.check_call([os.path.join(ROOT, "target", "release", "slam-rs"), "simulate", "lateral", "--width", "320", "--height", "240",
                            "--out", sim], stdout=subprocess.DEVNULL)
     # slam-sim lateral at 320x240 (about the point count of the 640x480 pipeline, which back-projects every 2nd pixel):
     # 2.7 cm per frame in a room 1-4 m deep; the pipeline's voxel there is about 4 cm.
