@@ -30,21 +30,23 @@ fn auto_num_disparities(rig: &StereoRig) -> u32 {
     ((rig.focal_baseline() / 3.0 / 16.0).ceil() * 16.0).clamp(64.0, 128.0) as u32
 }
 
-/// The registration refinements `Slam` and `run` take as keywords (the `slam-rs run` flags
-/// `--huber`, `--disparity-offset`, `--depth-taper`).
+/// The `slam-rs run` flags `Slam` and `run` take as keywords (`--huber`, `--disparity-offset`,
+/// `--depth-taper`, `--keyframe-overlap`).
 #[derive(Debug, Clone, Copy)]
-struct Refinements {
+struct RunFlags {
     /// Huber kernel scale in registration voxels; 0: plain least squares.
     huber: f64,
     /// Added to every disparity before back-projection, pixels.
     disparity_offset: f64,
     /// Soft depth limit band, a fraction of the depth limit; 0: a hard cut.
     depth_taper: f32,
+    /// A keyframe also when less than this fraction of a frame overlaps the local map; 0: off.
+    keyframe_overlap: f64,
 }
 
-impl Refinements {
+impl RunFlags {
     /// Writes these into `s`; a non-finite or negative kernel, or a non-finite offset, is an error
-    /// (the taper is checked by the pipeline itself).
+    /// (the taper and the overlap are checked by the pipeline itself).
     fn apply(self, s: &mut OdometrySettings) -> PyResult<()> {
         if !(self.huber.is_finite() && self.huber >= 0.0) {
             return Err(invalid(format!("huber = {} must be a non-negative number of voxels", self.huber)));
@@ -55,6 +57,7 @@ impl Refinements {
         s.kernel = if self.huber > 0.0 { RobustKernel::Huber(self.huber) } else { RobustKernel::None };
         s.disparity_offset_px = self.disparity_offset;
         s.depth_taper = self.depth_taper;
+        s.keyframe_min_overlap = self.keyframe_overlap;
         Ok(())
     }
 }
@@ -71,7 +74,7 @@ fn settings(
     max_iterations: usize,
     local_map_keyframes: usize,
     min_fitness: f64,
-    refinements: Refinements,
+    flags: RunFlags,
 ) -> PyResult<OdometrySettings> {
     let mut s = OdometrySettings {
         method: parse_method(method)?,
@@ -84,7 +87,7 @@ fn settings(
         ..OdometrySettings::default()
     };
     s.matcher.num_disparities = num_disparities.unwrap_or_else(|| auto_num_disparities(rig));
-    refinements.apply(&mut s)?;
+    flags.apply(&mut s)?;
     Ok(s)
 }
 
@@ -123,11 +126,12 @@ impl PySlam {
     /// A pipeline for frames of `rig` (a `StereoRig`). `voxel` (metres) defaults to the first
     /// frame's median depth / 60; `max_depth` to `fx * baseline / 3`; `num_disparities` to
     /// `fx * baseline / 3 m` rounded up to 16 within 64..128. `huber` (voxels, 0: none),
-    /// `disparity_offset` (pixels) and `depth_taper` (0: a hard depth cut) are the `slam-rs run`
-    /// flags of the same names.
+    /// `disparity_offset` (pixels), `depth_taper` (0: a hard depth cut) and `keyframe_overlap`
+    /// (0: keyframes by motion only) are the `slam-rs run` flags of the same names.
     #[new]
     #[pyo3(signature = (rig, *, method="gicp", voxel=None, max_depth=None, num_disparities=None, loop_closure=true,
-        max_iterations=30, local_map_keyframes=5, min_fitness=0.3, huber=0.5, disparity_offset=0.0, depth_taper=0.0))]
+        max_iterations=30, local_map_keyframes=5, min_fitness=0.3, huber=0.5, disparity_offset=0.0, depth_taper=0.0,
+        keyframe_overlap=0.0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         rig: PyRef<'_, PyStereoRig>,
@@ -142,6 +146,7 @@ impl PySlam {
         huber: f64,
         disparity_offset: f64,
         depth_taper: f32,
+        keyframe_overlap: f64,
     ) -> PyResult<Self> {
         let rig = rig.inner;
         let s = settings(
@@ -154,7 +159,7 @@ impl PySlam {
             max_iterations,
             local_map_keyframes,
             min_fitness,
-            Refinements { huber, disparity_offset, depth_taper },
+            RunFlags { huber, disparity_offset, depth_taper, keyframe_overlap },
         )?;
         Ok(Self { inner: StereoOdometry::new(rig, s).py()?, next_index: 0 })
     }
@@ -344,7 +349,8 @@ fn open_input(input: &Bound<'_, PyAny>) -> PyResult<Box<dyn StereoSource>> {
 /// or None. `odometry`: an external odometry's trajectory file (as `slam-rs run --odometry`).
 #[pyfunction]
 #[pyo3(signature = (input, out=None, *, method="gicp", voxel=None, max_depth=None, num_disparities=None,
-    loop_closure=true, max_frames=None, huber=0.5, disparity_offset=0.0, depth_taper=0.0, odometry=None))]
+    loop_closure=true, max_frames=None, huber=0.5, disparity_offset=0.0, depth_taper=0.0, keyframe_overlap=0.0,
+    odometry=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn run<'py>(
     py: Python<'py>,
@@ -359,6 +365,7 @@ pub fn run<'py>(
     huber: f64,
     disparity_offset: f64,
     depth_taper: f32,
+    keyframe_overlap: f64,
     odometry: Option<PathBuf>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let prior = odometry.as_deref().map(MotionPrior::read).transpose().py()?;
@@ -375,7 +382,7 @@ pub fn run<'py>(
         defaults.max_iterations,
         defaults.local_map_keyframes,
         defaults.min_fitness,
-        Refinements { huber, disparity_offset, depth_taper },
+        RunFlags { huber, disparity_offset, depth_taper, keyframe_overlap },
     )?;
     let num_disparities = s.matcher.num_disparities;
     let result = py.detach(|| run_source(&mut source, s, max_frames, prior)).py()?;

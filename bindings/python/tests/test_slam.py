@@ -66,6 +66,18 @@ def test_run_takes_an_odometry_file(lateral, tmp_path):
         slam_rs.run(lateral, odometry=tmp_path / "missing.txt")
 
 
+def test_keyframe_overlap_keyword(lateral):
+    # No frame overlaps the local map by 100 %: with that threshold every frame is a keyframe.
+    slam = slam_rs.Slam(lateral.rig, loop_closure=False, keyframe_overlap=1.0)
+    for f in lateral:
+        slam.process(f.left, f.right, timestamp=f.timestamp)
+    assert slam.keyframes == len(lateral)
+    result = slam_rs.run(lateral, loop_closure=False)
+    assert sum(f["flags"]["keyframe"] for f in result["per_frame"]) < len(lateral)
+    with pytest.raises(slam_rs.InvalidInputError, match="keyframe_min_overlap"):
+        slam_rs.Slam(lateral.rig, keyframe_overlap=1.5)
+
+
 def test_run_writes_outputs_and_evaluates(lateral, tmp_path):
     result = slam_rs.run(lateral, out=tmp_path, loop_closure=False)
     assert result["frames"] == 8 and result["trajectory"].shape == (8, 4, 4)

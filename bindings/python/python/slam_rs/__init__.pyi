@@ -370,6 +370,7 @@ class Slam:
         huber: float = 0.5,
         disparity_offset: float = 0.0,
         depth_taper: float = 0.0,
+        keyframe_overlap: float = 0.0,
     ) -> None: ...
     def process(self, left: _Image, right: _Image, timestamp: Optional[float] = None,
                 prior: Optional[npt.ArrayLike] = None) -> dict:
@@ -404,6 +405,7 @@ def run(
     huber: float = 0.5,
     disparity_offset: float = 0.0,
     depth_taper: float = 0.0,
+    keyframe_overlap: float = 0.0,
     odometry: Optional[_Path] = None,
 ) -> dict:
     """The whole pipeline over a KITTI/stereo folder, a ROS 2 bag, "sim:<preset>" or a sequence object.
