@@ -181,10 +181,7 @@ impl PySlam {
     ) -> PyResult<Bound<'py, PyAny>> {
         let l = frame_image_from_array(left, "left")?;
         let r = frame_image_from_array(right, "right")?;
-        let prior = match prior {
-            Some(p) if !p.is_none() => Some(pose_from_array(p, "prior")?),
-            _ => None,
-        };
+        let prior = prior.map(|p| pose_from_array(p, "prior")).transpose()?;
         let index = self.next_index;
         let frame = StereoFrame::new(index, timestamp.unwrap_or(index as f64), l, r).py()?;
         let odometry = &mut self.inner;

@@ -225,6 +225,12 @@ fn assign_ids(positions: &[Point3<f32>], keyer: &VoxelKeyer, table: &mut VoxelTa
     inside.then_some((ids, next as usize))
 }
 
+/// Number of cubes of edge `voxel_m` metres that hold at least one finite point: the size
+/// [`voxel_downsample`] would return, without building its points.
+pub fn occupied_voxel_count(positions: &[Point3<f32>], voxel_m: f32) -> Result<usize> {
+    Ok(voxel_ids(positions, voxel_m)?.1)
+}
+
 /// Downsamples `cloud` to one point per occupied cube of edge `voxel_m` metres.
 ///
 /// Voxels are cubes `[i*voxel_m, (i+1)*voxel_m)` on each axis; output points are in the order
@@ -376,6 +382,20 @@ mod tests {
                 assert!((f64::from(got) - mean).abs() <= 0.5 + 1e-9, "channel {ch}: {got} vs {mean}");
             }
         }
+    }
+
+    #[test]
+    fn occupied_voxel_count_is_the_downsampled_size() {
+        let finite = random_cloud(4_000, 9);
+        let mut cloud = finite.clone();
+        cloud.positions.push(Point3::new(f32::NAN, 0.0, 0.0));
+        cloud.colors.as_mut().unwrap().push([0, 0, 0]);
+        for voxel in [0.05, 0.25, 1.0] {
+            let count = occupied_voxel_count(&cloud.positions, voxel).unwrap();
+            assert_eq!(count, voxel_downsample(&cloud, voxel, VoxelMode::Centroid).unwrap().len(), "voxel {voxel}");
+            assert_eq!(count, reference(&finite, voxel).len(), "voxel {voxel}: a NaN point occupies none");
+        }
+        assert!(occupied_voxel_count(&cloud.positions, 0.0).is_err());
     }
 
     #[test]

@@ -9,11 +9,9 @@ use slam_cloud::PointCloud;
 use slam_icp::{Method, PrepareSettings, PreparedCloud, RegistrationSettings, Rejection, register};
 use std::path::Path;
 
+/// Reads a one-pose file (`tx ty tz qx qy qz qw`).
 fn read_pose(path: &Path) -> Isometry3<f64> {
-    let text = std::fs::read_to_string(path).unwrap();
-    let v: Vec<f64> = text.split_whitespace().map(|s| s.parse().unwrap()).collect();
-    let q = UnitQuaternion::from_quaternion(Quaternion::new(v[6], v[3], v[4], v[5]));
-    Isometry3::from_parts(Translation3::new(v[0], v[1], v[2]), q)
+    read_poses(path).into_iter().next().unwrap()
 }
 
 /// TUM fr1 intrinsics (fx, fy, cx, cy), depth PNG units per metre.
@@ -43,6 +41,20 @@ fn cloud_from_depth_with(depth: &Path, colour: &Path, ([fx, fy, cx, cy], scale):
     PointCloud { positions, colors: Some(colors), ..PointCloud::default() }
 }
 
+/// Each method of the colour comparison, without and with HSI colour rejection (max
+/// correspondence 0.1 m).
+fn colour_variants() -> Vec<(Method, bool, RegistrationSettings)> {
+    let base = RegistrationSettings { max_correspondence_m: 0.1, ..RegistrationSettings::default() };
+    [Method::PointToPointSvd, Method::PointToPlane, Method::Gicp]
+        .into_iter()
+        .flat_map(|method| [false, true].map(|colour_hs| (method, colour_hs)))
+        .map(|(method, colour_hs)| {
+            let rejection = Rejection { colour_hs, ..Rejection::default() };
+            (method, colour_hs, RegistrationSettings { method, rejection, ..base.clone() })
+        })
+        .collect()
+}
+
 #[test]
 fn tum_pair_matches_ground_truth_relative_pose() {
     let Some(data) = data_dir() else { return };
@@ -53,29 +65,21 @@ fn tum_pair_matches_ground_truth_relative_pose() {
     let prep = PrepareSettings { voxel_m: Some(0.025), ..PrepareSettings::default() };
     let target = PreparedCloud::new(&prev, &prep).unwrap();
     let source = PreparedCloud::new(&curr, &prep).unwrap();
-    let base = RegistrationSettings { max_correspondence_m: 0.1, ..RegistrationSettings::default() };
     let (t0r, t0t) = pose_error(&Isometry3::identity(), &truth);
     eprintln!("identity error: {:.3} deg {:.4} m", t0r.to_degrees(), t0t);
     let mut results = Vec::new();
-    for method in [Method::PointToPointSvd, Method::PointToPlane, Method::Gicp] {
-        for colour_hs in [false, true] {
-            let s = RegistrationSettings {
-                method,
-                rejection: Rejection { colour_hs, ..Rejection::default() },
-                ..base.clone()
-            };
-            let reg = register(&source, &target, &Isometry3::identity(), &s).unwrap();
-            let (rot, trans) = pose_error(&reg.T_target_source, &truth);
-            eprintln!(
-                "{:>8} colour_hs={colour_hs:<5}: {:.3} deg {:.4} m, {} it, fitness {:.3}",
-                method.name(),
-                rot.to_degrees(),
-                trans,
-                reg.iterations,
-                reg.fitness
-            );
-            results.push((method, colour_hs, rot, trans));
-        }
+    for (method, colour_hs, s) in colour_variants() {
+        let reg = register(&source, &target, &Isometry3::identity(), &s).unwrap();
+        let (rot, trans) = pose_error(&reg.T_target_source, &truth);
+        eprintln!(
+            "{:>8} colour_hs={colour_hs:<5}: {:.3} deg {:.4} m, {} it, fitness {:.3}",
+            method.name(),
+            rot.to_degrees(),
+            trans,
+            reg.iterations,
+            reg.fitness
+        );
+        results.push((method, colour_hs, rot, trans));
     }
     // The Gauss-Newton plane-based methods must land close to ground truth.
     for (method, colour_hs, rot, trans) in results {
@@ -119,34 +123,26 @@ fn icl_nuim_pairs_with_and_without_colour_rejection() {
         Translation3::new(0.04 / 3f64.sqrt(), -0.04 / 3f64.sqrt(), 0.04 / 3f64.sqrt()),
         UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(1.0, 2.0, -2.0).normalize() * 4f64.to_radians()),
     );
-    let base = RegistrationSettings { max_correspondence_m: 0.1, ..RegistrationSettings::default() };
-    for method in [Method::PointToPointSvd, Method::PointToPlane, Method::Gicp] {
-        for colour_hs in [false, true] {
-            let s = RegistrationSettings {
-                method,
-                rejection: Rejection { colour_hs, ..Rejection::default() },
-                ..base.clone()
-            };
-            let mut worst = (0.0f64, 0.0f64);
-            let mut line = String::new();
-            for (i, j) in [(0, 1), (0, 3), (0, 4), (1, 3), (1, 4), (3, 4)] {
-                let truth = poses[i].inverse() * poses[j];
-                let reg = register(&prepared[j], &prepared[i], &(truth * offset), &s).unwrap();
-                let (rot, trans) = pose_error(&reg.T_target_source, &truth);
-                line += &format!(" {}-{}: {:.2} deg {:.1} mm;", i + 1, j + 1, rot.to_degrees(), trans * 1e3);
-                worst = (worst.0.max(rot.to_degrees()), worst.1.max(trans));
-            }
-            eprintln!("{:>8} colour_hs={colour_hs:<5}:{line}", method.name());
-            if matches!(method, Method::PointToPlane | Method::Gicp) {
-                // Every method ends 0.3-1.15 deg from this ground truth on the same pairs (to
-                // within 0.05 deg of each other): the floor is the ground truth's. Bounds: half
-                // the starting rotation offset, and 5 cm without colour rejection. With it the
-                // rotations converge as well, but half of the pairs are gone and a translation
-                // can slide (GICP 1-2: 136 mm, point-to-plane 4-5: 42 mm; crate README): only
-                // the rotation is bounded there.
-                assert!(worst.0 < 2.0, "{method:?} colour={colour_hs}: worst {worst:?}");
-                assert!(colour_hs || worst.1 < 0.05, "{method:?}: worst {worst:?}");
-            }
+    for (method, colour_hs, s) in colour_variants() {
+        let mut worst = (0.0f64, 0.0f64);
+        let mut line = String::new();
+        for (i, j) in [(0, 1), (0, 3), (0, 4), (1, 3), (1, 4), (3, 4)] {
+            let truth = poses[i].inverse() * poses[j];
+            let reg = register(&prepared[j], &prepared[i], &(truth * offset), &s).unwrap();
+            let (rot, trans) = pose_error(&reg.T_target_source, &truth);
+            line += &format!(" {}-{}: {:.2} deg {:.1} mm;", i + 1, j + 1, rot.to_degrees(), trans * 1e3);
+            worst = (worst.0.max(rot.to_degrees()), worst.1.max(trans));
+        }
+        eprintln!("{:>8} colour_hs={colour_hs:<5}:{line}", method.name());
+        if matches!(method, Method::PointToPlane | Method::Gicp) {
+            // Every method ends 0.3-1.15 deg from this ground truth on the same pairs (to
+            // within 0.05 deg of each other): the floor is the ground truth's. Bounds: half
+            // the starting rotation offset, and 5 cm without colour rejection. With it the
+            // rotations converge as well, but half of the pairs are gone and a translation
+            // can slide (GICP 1-2: 136 mm, point-to-plane 4-5: 42 mm; crate README): only
+            // the rotation is bounded there.
+            assert!(worst.0 < 2.0, "{method:?} colour={colour_hs}: worst {worst:?}");
+            assert!(colour_hs || worst.1 < 0.05, "{method:?}: worst {worst:?}");
         }
     }
 }

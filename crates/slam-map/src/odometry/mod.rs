@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 use nalgebra::{Isometry3, Matrix6};
 use serde::Serialize;
 use slam_camera::{StereoFrame, StereoRig};
-use slam_cloud::{PointCloud, VoxelMode, uniform_sample, voxel_downsample};
+use slam_cloud::{PointCloud, VoxelMode, occupied_voxel_count, uniform_sample, voxel_downsample};
 use slam_disparity::{DisparityImage, Matcher, MatcherParams, SpeckleFilter};
 use slam_icp::{Method, PrepareSettings, PreparedCloud, Registration, RegistrationSettings, RobustKernel, Workspace};
 
@@ -525,10 +525,15 @@ impl StereoOdometry {
         let down = if cloud.is_empty() {
             PointCloud::default()
         } else {
-            let mut down = voxel_downsample(&cloud, voxel_m, VoxelMode::Centroid)?;
-            if self.point_to_point() && !down.is_empty() {
-                down = uniform_sample(&cloud, cloud.len().div_ceil(down.len()))?;
-            }
+            let mut down = if self.point_to_point() {
+                // As many points as there are occupied voxels, sampled uniformly.
+                match occupied_voxel_count(&cloud.positions, voxel_m)? {
+                    0 => PointCloud::default(),
+                    voxels => uniform_sample(&cloud, cloud.len().div_ceil(voxels))?,
+                }
+            } else {
+                voxel_downsample(&cloud, voxel_m, VoxelMode::Centroid)?
+            };
             self.taper_far_points(&mut down, frame.index)?;
             down
         };

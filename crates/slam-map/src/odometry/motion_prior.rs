@@ -40,11 +40,15 @@ impl MotionPrior {
     /// Reads a trajectory file of the camera: KITTI pose files are matched by frame index,
     /// TUM files (with time stamps) by time.
     pub fn read(path: &Path) -> Result<Self> {
-        let trajectory = Trajectory::read(path)?;
+        let format = Trajectory::detect_format(path)?;
+        let trajectory = match format {
+            TrajectoryFormat::Kitti => Trajectory::read_kitti(path)?,
+            TrajectoryFormat::Tum => Trajectory::read_tum(path)?,
+        };
         if trajectory.is_empty() {
             return Err(Error::setting("motion_prior", format!("{}: the odometry file has no poses", path.display())));
         }
-        Ok(match Trajectory::detect_format(path)? {
+        Ok(match format {
             TrajectoryFormat::Kitti => Self::by_index(trajectory.poses),
             TrajectoryFormat::Tum => Self::by_time(trajectory),
         })
