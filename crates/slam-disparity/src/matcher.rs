@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use crate::disparity_image::DisparityImage;
 use crate::error::{Error, Result};
 use crate::input::{GrayView, StereoInput};
-use crate::kernel::{self, RowShape, SimdPath, WtaResult};
+use crate::kernel::{self, RowShape, SimdPath, WtaRow};
 use crate::params::{MatcherParams, Prefilter, Subpixel};
 use crate::prefilter;
 use crate::speckle::{SpeckleScratch, filter_speckles};
@@ -21,7 +21,7 @@ struct BandScratch {
     r_sub: Vec<u8>,
     sums: Vec<u32>,
     sums16: Vec<u16>,
-    wta: Vec<WtaResult>,
+    wta: WtaRow,
     /// Per right pixel of the current row: the best validated left winner mapping onto it, as
     /// `cost << 32 | output index` (`u64::MAX` when none), so that the lowest cost and then the
     /// leftmost output wins with one `min`.
@@ -386,8 +386,7 @@ impl Band<'_> {
         s.colsum.resize(n * g.shape.dp, 0);
         s.tex_colsum.clear();
         s.tex_colsum.resize(n, 0);
-        s.wta.clear();
-        s.wta.resize(g.x_hi - g.x_lo, WtaResult::default());
+        s.wta.reset(g.x_hi - g.x_lo);
         s.right_key.resize(w, u64::MAX);
         for yy in ys - r..=ys + r {
             self.update_rows(s, yy, None);
@@ -477,77 +476,132 @@ impl Band<'_> {
     }
 
     /// Validation and refinement of one row of winners.
-    fn finish_row(
-        &self,
-        s: &mut BandScratch,
-        wta: &[WtaResult],
-        d_row: &mut [f32],
-        c_row: &mut [u32],
-        r_row: &mut [f32],
-    ) {
+    fn finish_row(&self, s: &mut BandScratch, wta: &WtaRow, d_row: &mut [f32], c_row: &mut [u32], r_row: &mut [f32]) {
         let g = self.geo;
-        let p = self.params;
         let n = wta.len();
         let (Some(d_out), Some(c_out)) = (d_row.get_mut(g.x_lo..g.x_lo + n), c_row.get_mut(g.x_lo..g.x_lo + n)) else {
             return;
         };
-        for (c, res) in c_out.iter_mut().zip(wta) {
-            *c = res.cost;
+        let row = RowOutputs { disparity: d_out, cost: c_out, right: r_row };
+        #[cfg(target_arch = "x86_64")]
+        if matches!(self.path, SimdPath::Avx2 | SimdPath::Avx512) && SimdPath::Avx2.is_available() {
+            // SAFETY: AVX2 is available (checked above).
+            unsafe { finish_winners_avx2(&g, self.params, wta, &mut s.right_key, &mut s.valid, row) };
+            return;
         }
-        // Output i is pixel x = x_lo + i; lane k is disparity d = max_d - k, so its right pixel is
-        // x - d = right_base + i + k (never negative: x_lo >= radius + max(max_d, 0)).
-        let right_base = (g.x_lo as i64 - i64::from(g.max_d)).max(0) as usize;
-        let right_key = &mut s.right_key[..];
-        if p.lr_check_px.is_some() {
-            // Pass 1: uniqueness survivors compete for their right pixel (untextured windows were
-            // never evaluated: `unique` is false there). Validity changes from pixel to pixel, so
-            // the loops of this function select rather than branch on it.
-            right_key.fill(u64::MAX);
-            for (i, res) in wta.iter().enumerate() {
-                let rejected = u64::from(!res.unique).wrapping_neg();
-                let key = (u64::from(res.cost) << 32) | i as u64 | rejected;
-                if let Some(slot) = right_key.get_mut(right_base + i + usize::from(res.k)) {
-                    *slot = (*slot).min(key);
-                }
+        finish_winners(&g, self.params, wta, &mut s.right_key, &mut s.valid, row);
+    }
+}
+
+/// The parts of one output row that [`finish_winners`] writes.
+struct RowOutputs<'a> {
+    /// Left disparities of the searched columns `x_lo..x_hi`.
+    disparity: &'a mut [f32],
+    /// Their costs.
+    cost: &'a mut [u32],
+    /// The whole right-view row.
+    right: &'a mut [f32],
+}
+
+/// [`finish_winners`] compiled for AVX2, where its loops run 8 outputs per instruction
+/// (the same operations, so the same bits as the baseline build).
+///
+/// # Safety
+/// AVX2 must be available.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn finish_winners_avx2(
+    g: &Geometry,
+    p: &MatcherParams,
+    wta: &WtaRow,
+    right_key: &mut [u64],
+    valid: &mut Vec<bool>,
+    row: RowOutputs<'_>,
+) {
+    finish_winners(g, p, wta, right_key, valid, row);
+}
+
+/// Validation (left-right check) and refinement of one row of winners, without branches on the
+/// data: validity changes from pixel to pixel, so the loops select rather than branch on it.
+#[inline(always)]
+fn finish_winners(
+    g: &Geometry,
+    p: &MatcherParams,
+    wta: &WtaRow,
+    right_key: &mut [u64],
+    valid: &mut Vec<bool>,
+    row: RowOutputs<'_>,
+) {
+    let RowOutputs { disparity: d_out, cost: c_out, right: r_row } = row;
+    for (c, &v) in c_out.iter_mut().zip(&wta.cost) {
+        *c = v;
+    }
+    // Output i is pixel x = x_lo + i; lane k is disparity d = max_d - k, so its right pixel is
+    // x - d = right_base + i + k (never negative: x_lo >= radius + max(max_d, 0)).
+    let right_base = (g.x_lo as i64 - i64::from(g.max_d)).max(0) as usize;
+    let winners = || wta.k.iter().zip(&wta.unique).enumerate();
+    if p.lr_check_px.is_some() {
+        // Pass 1: uniqueness survivors compete for their right pixel (untextured windows were
+        // never evaluated: `unique` is false there), lowest cost then leftmost output first.
+        right_key.fill(u64::MAX);
+        for ((i, (&k, &unique)), &cost) in winners().zip(&wta.cost) {
+            let rejected = u64::from(!unique).wrapping_neg();
+            let key = (u64::from(cost) << 32) | i as u64 | rejected;
+            if let Some(slot) = right_key.get_mut(right_base + i + usize::from(k)) {
+                *slot = (*slot).min(key);
             }
-            // The winner j of right pixel xr has lane xr - right_base - j.
-            for (xr, (rv, &key)) in r_row.iter_mut().zip(right_key.iter()).enumerate() {
-                // In i32 (image widths are far below 2^31), which converts to f32 in one instruction.
-                let lane = xr as i32 - right_base as i32 - key as u32 as i32;
-                let d = (g.max_d - lane) as f32;
-                *rv = if key != u64::MAX { d } else { f32::NAN };
-            }
         }
-        // Pass 2: left-right consistency and refinement, without branches on the data. A left
-        // winner i and the right winner j of its right pixel differ in disparity by exactly j - i.
-        let valid = &mut s.valid;
-        valid.clear();
-        match p.lr_check_px {
-            Some(tolerance) => valid.extend(wta.iter().enumerate().map(|(i, res)| {
-                let key = right_key.get(right_base + i + usize::from(res.k)).copied().unwrap_or(u64::MAX);
-                let close = (i as i32 - key as u32 as i32).abs() as f32 <= tolerance;
-                res.unique & (key != u64::MAX) & close
-            })),
-            None => valid.extend(wta.iter().map(|res| res.unique)),
+        // The winner j of right pixel xr has lane xr - right_base - j.
+        for (xr, (rv, &key)) in r_row.iter_mut().zip(right_key.iter()).enumerate() {
+            // In i32 (image widths are far below 2^31), which converts to f32 in one instruction.
+            let lane = xr as i32 - right_base as i32 - key as u32 as i32;
+            let d = (g.max_d - lane) as f32;
+            *rv = select_f32(key != u64::MAX, d, f32::NAN);
         }
-        // Then the refinement, selected rather than branched on validity. (Two loops: one loop
-        // doing both measured 10-15 % slower on the whole frame.)
-        let max_d = g.max_d;
-        let mode = p.subpixel;
-        for ((res, &ok), d_px) in wta.iter().zip(valid.iter()).zip(d_out.iter_mut()) {
-            let d = (max_d - i32::from(res.k)) as f32 + subpixel_offset(mode, res);
-            *d_px = select_f32(ok, d, f32::NAN);
+    }
+    // Pass 2: left-right consistency. A left winner i and the right winner j of its right pixel
+    // differ in disparity by exactly j - i.
+    valid.clear();
+    match p.lr_check_px {
+        Some(tolerance) => valid.extend(winners().map(|(i, (&k, &unique))| {
+            let key = right_key.get(right_base + i + usize::from(k)).copied().unwrap_or(u64::MAX);
+            let close = (i as i32 - key as u32 as i32).abs() as f32 <= tolerance;
+            unique & (key != u64::MAX) & close
+        })),
+        None => valid.extend_from_slice(&wta.unique),
+    }
+    // Then the refinement, selected rather than branched on validity. (Two loops: one loop
+    // doing both measured 10-15 % slower on the whole frame.)
+    let (max_d, valid) = (g.max_d, &valid[..]);
+    match p.subpixel {
+        Subpixel::None => refine(max_d, wta, valid, d_out, |_, _, _| 0.0),
+        Subpixel::Parabola => {
+            refine(max_d, wta, valid, d_out, |cp, cm, c| subpixel_offset(Subpixel::Parabola, cp, cm, c))
+        }
+        Subpixel::Equiangular => {
+            refine(max_d, wta, valid, d_out, |cp, cm, c| subpixel_offset(Subpixel::Equiangular, cp, cm, c))
         }
     }
 }
 
-/// Subpixel offset of the winner from its neighbours' costs, in [-0.5, 0.5] (positive = larger disparity).
-pub(crate) fn subpixel_offset(mode: Subpixel, res: &WtaResult) -> f32 {
-    // Lane k - 1 is disparity + 1, lane k + 1 is disparity - 1. Computed for every output and
-    // selected afterwards, so that the row loop has no data-dependent branches.
-    let (c_plus, c_minus, c0) = (res.cost_prev_lane, res.cost_next_lane, res.cost);
-    // Through i32, which converts in one instruction: exact for every cost (< 2^24); the
-    // u32::MAX marker turns into -1 but its result is discarded below.
+/// Disparity with the subpixel `offset` where `valid`, NaN elsewhere (one mode per loop, so that
+/// each loop vectorises).
+#[inline(always)]
+fn refine(max_d: i32, wta: &WtaRow, valid: &[bool], d_out: &mut [f32], offset: impl Fn(u32, u32, u32) -> f32) {
+    let winners = wta.k.iter().zip(&wta.cost).zip(&wta.cost_prev_lane).zip(&wta.cost_next_lane);
+    for ((((&k, &c), &c_plus), &c_minus), (&ok, d_px)) in winners.zip(valid.iter().zip(d_out.iter_mut())) {
+        let d = (max_d - i32::from(k)) as f32 + offset(c_plus, c_minus, c);
+        *d_px = select_f32(ok, d, f32::NAN);
+    }
+}
+
+/// Subpixel offset of a winner of cost `c0` from its neighbours' costs (`c_plus`: disparity + 1,
+/// `c_minus`: disparity - 1; `u32::MAX` outside the range), in [-0.5, 0.5] (positive = larger disparity).
+#[inline(always)]
+pub(crate) fn subpixel_offset(mode: Subpixel, c_plus: u32, c_minus: u32, c0: u32) -> f32 {
+    // Computed for every output and selected afterwards, so that the row loop has no
+    // data-dependent branches. Through i32, which converts in one instruction: exact for every
+    // cost (< 2^24); the u32::MAX marker turns into -1 but its result is discarded below.
     let (cp, cm, c) = (c_plus as i32 as f32, c_minus as i32 as f32, c0 as i32 as f32);
     let (num, den) = match mode {
         Subpixel::None => return 0.0,

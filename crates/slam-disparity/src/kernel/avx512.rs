@@ -5,7 +5,7 @@
 use std::arch::x86_64::*;
 
 use super::x86::{InMemory, Lanes16, WindowSums, first_lane, split_scratch, update_columns, winner_search};
-use super::{RowShape, WtaResult};
+use super::{RowShape, WtaRow};
 
 /// Lanes per AVX-512 vector of u16.
 pub const WIDE: usize = 32;
@@ -29,7 +29,7 @@ pub unsafe fn update_colsums_avx512(
 /// AVX-512 BW must be available; `colsum` holds `(out.len() + 2 radius) * dp` lanes, `sums` holds
 /// `3 dp` lanes, `dp` is a multiple of 32 and `1 <= d_count <= dp`; every cost fits `u16` below 0xFFFF.
 #[target_feature(enable = "avx512f,avx512bw")]
-pub unsafe fn row_wta_avx512(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut [WtaResult], eval: &[bool]) {
+pub unsafe fn row_wta_avx512(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut WtaRow, eval: &[bool]) {
     // Up to 256 disparities the window sums are a fixed array kept in registers; beyond, `sums`.
     let zero = _mm512_setzero_si512();
     let Some((lanes, near)) = split_scratch(shape, sums) else { return };
@@ -122,7 +122,7 @@ unsafe fn row_wta_avx512_with(
     colsum: &[u16],
     acc: impl WindowSums<__m512i>,
     near: &[u16],
-    out: &mut [WtaResult],
+    out: &mut WtaRow,
     eval: &[bool],
 ) {
     // SAFETY: the caller's contract, on a function compiled for AVX-512 BW.

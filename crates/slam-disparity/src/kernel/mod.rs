@@ -2,7 +2,7 @@
 //!
 //! Costs are laid out per column `x` as `dp` lanes (`dp` = disparities rounded up to 16), lane `k`
 //! holding disparity `max_disparity - k`, so that the right-image pixels of one column are contiguous.
-//! Every path (scalar, SSE2, AVX2, AVX-512, NEON) returns bit-identical [`WtaResult`]s; the scalar path
+//! Every path (scalar, SSE2, AVX2, AVX-512, NEON) returns bit-identical [`WtaRow`]s; the scalar path
 //! is the reference the tests compare the others with.
 
 #[cfg(target_arch = "x86_64")]
@@ -105,6 +105,79 @@ impl WtaResult {
     /// The result of an output the row does not evaluate (see [`row_wta`]'s `eval`): never valid.
     pub const SKIPPED: Self =
         Self { k: 0, unique: false, cost: u32::MAX, cost_prev_lane: u32::MAX, cost_next_lane: u32::MAX };
+}
+
+/// The winners of one row, one array per [`WtaResult`] field: the row finishing (left-right check,
+/// refinement) then runs over plain arrays, which vectorises.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct WtaRow {
+    /// Winning lanes.
+    pub k: Vec<u16>,
+    /// Uniqueness verdicts.
+    pub unique: Vec<bool>,
+    /// Winner costs.
+    pub cost: Vec<u32>,
+    /// Costs of lane `k - 1`.
+    pub cost_prev_lane: Vec<u32>,
+    /// Costs of lane `k + 1`.
+    pub cost_next_lane: Vec<u32>,
+}
+
+impl WtaRow {
+    /// `n` outputs, all [`WtaResult::SKIPPED`] (the allocation is reused).
+    pub fn reset(&mut self, n: usize) {
+        let r = WtaResult::SKIPPED;
+        self.k.clear();
+        self.k.resize(n, r.k);
+        self.unique.clear();
+        self.unique.resize(n, r.unique);
+        self.cost.clear();
+        self.cost.resize(n, r.cost);
+        self.cost_prev_lane.clear();
+        self.cost_prev_lane.resize(n, r.cost_prev_lane);
+        self.cost_next_lane.clear();
+        self.cost_next_lane.resize(n, r.cost_next_lane);
+    }
+
+    /// Number of outputs (the shortest field, should they differ).
+    pub fn len(&self) -> usize {
+        self.k
+            .len()
+            .min(self.unique.len())
+            .min(self.cost.len())
+            .min(self.cost_prev_lane.len())
+            .min(self.cost_next_lane.len())
+    }
+
+    /// Whether the row holds no output.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Stores output `i` (ignored beyond [`Self::len`]).
+    #[inline(always)]
+    pub fn set(&mut self, i: usize, r: WtaResult) {
+        if let (Some(k), Some(u), Some(c), Some(p), Some(n)) = (
+            self.k.get_mut(i),
+            self.unique.get_mut(i),
+            self.cost.get_mut(i),
+            self.cost_prev_lane.get_mut(i),
+            self.cost_next_lane.get_mut(i),
+        ) {
+            (*k, *u, *c, *p, *n) = (r.k, r.unique, r.cost, r.cost_prev_lane, r.cost_next_lane);
+        }
+    }
+
+    /// Output `i`, if the row has it.
+    pub fn get(&self, i: usize) -> Option<WtaResult> {
+        Some(WtaResult {
+            k: *self.k.get(i)?,
+            unique: *self.unique.get(i)?,
+            cost: *self.cost.get(i)?,
+            cost_prev_lane: *self.cost_prev_lane.get(i)?,
+            cost_next_lane: *self.cost_next_lane.get(i)?,
+        })
+    }
 }
 
 /// Geometry shared by the kernels of one row.
@@ -231,7 +304,7 @@ pub fn row_wta(
     max_cost: u32,
     sums: &mut Vec<u32>,
     sums16: &mut Vec<u16>,
-    out: &mut [WtaResult],
+    out: &mut WtaRow,
     eval: &[bool],
 ) {
     let n = out.len();

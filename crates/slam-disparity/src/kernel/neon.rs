@@ -2,7 +2,7 @@
 
 use std::arch::aarch64::*;
 
-use super::{LANES, RowShape, WtaResult, finish_u16};
+use super::{LANES, RowShape, WtaResult, WtaRow, finish_u16};
 
 /// # Safety
 /// NEON must be available; `colsum` holds `l_add.len() * dp` lanes, `r_add` (and `sub`'s right row) at least
@@ -43,7 +43,7 @@ pub unsafe fn update_colsums_neon(
 /// NEON must be available; `colsum` holds `(out.len() + 2 radius) * dp` lanes, `sums` holds `dp` lanes,
 /// `dp` is a multiple of 16 and `1 <= d_count <= dp`; every cost fits `u16` below 0xFFFF.
 #[target_feature(enable = "neon")]
-pub unsafe fn row_wta_neon(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut [WtaResult], eval: &[bool]) {
+pub unsafe fn row_wta_neon(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut WtaRow, eval: &[bool]) {
     let (dp, w, dc) = (shape.dp, 2 * shape.radius + 1, shape.d_count);
     let vecs = dp / 8;
     let cs = colsum.as_ptr();
@@ -56,7 +56,7 @@ pub unsafe fn row_wta_neon(shape: RowShape, colsum: &[u16], sums: &mut [u16], ou
                 vst1q_u16(p, vaddq_u16(vld1q_u16(p), vld1q_u16(cs.add(c * dp + v * 8))));
             }
         }
-        for (i, o) in out.iter_mut().enumerate() {
+        for i in 0..out.len() {
             if i > 0 {
                 let enter = cs.add((i + w - 1) * dp);
                 let leave = cs.add((i - 1) * dp);
@@ -68,7 +68,7 @@ pub unsafe fn row_wta_neon(shape: RowShape, colsum: &[u16], sums: &mut [u16], ou
                 }
             }
             if !super::evaluates(eval, i) {
-                *o = WtaResult::SKIPPED;
+                out.set(i, WtaResult::SKIPPED);
                 continue;
             }
             let costs = std::slice::from_raw_parts(sp as *const u16, dp);
@@ -84,7 +84,7 @@ pub unsafe fn row_wta_neon(shape: RowShape, colsum: &[u16], sums: &mut [u16], ou
             if let Some(t) = shape.uniqueness_threshold(r.cost) {
                 r.unique = !costs.iter().take(dc).enumerate().any(|(j, &c)| j.abs_diff(k) > 1 && u32::from(c) <= t);
             }
-            *o = r;
+            out.set(i, r);
         }
     }
 }

@@ -1,6 +1,6 @@
 //! The portable reference kernels (u32 window sums).
 
-use super::{RowShape, WtaResult};
+use super::{RowShape, WtaResult, WtaRow};
 
 /// See [`super::update_colsums`].
 pub fn update_colsums(colsum: &mut [u16], dp: usize, l_add: &[u8], r_add: &[u8], sub: Option<(&[u8], &[u8])>) {
@@ -21,7 +21,7 @@ pub fn update_colsums(colsum: &mut [u16], dp: usize, l_add: &[u8], r_add: &[u8],
 }
 
 /// See [`super::row_wta`].
-pub fn row_wta(shape: RowShape, colsum: &[u16], sums: &mut Vec<u32>, out: &mut [WtaResult], eval: &[bool]) {
+pub fn row_wta(shape: RowShape, colsum: &[u16], sums: &mut Vec<u32>, out: &mut WtaRow, eval: &[bool]) {
     let (dp, dc, w) = (shape.dp, shape.d_count, 2 * shape.radius + 1);
     sums.clear();
     sums.resize(dp, 0);
@@ -30,7 +30,7 @@ pub fn row_wta(shape: RowShape, colsum: &[u16], sums: &mut Vec<u32>, out: &mut [
             *s += u32::from(c);
         }
     }
-    for (i, o) in out.iter_mut().enumerate() {
+    for i in 0..out.len() {
         if i > 0 {
             let (Some(enter), Some(leave)) =
                 (colsum.get((i + w - 1) * dp..(i + w) * dp), colsum.get((i - 1) * dp..i * dp))
@@ -42,7 +42,7 @@ pub fn row_wta(shape: RowShape, colsum: &[u16], sums: &mut Vec<u32>, out: &mut [
             }
         }
         if !super::evaluates(eval, i) {
-            *o = WtaResult::SKIPPED;
+            out.set(i, WtaResult::SKIPPED);
             continue;
         }
         let costs = &sums[..dc];
@@ -59,12 +59,15 @@ pub fn row_wta(shape: RowShape, colsum: &[u16], sums: &mut Vec<u32>, out: &mut [
             None => true,
             Some(t) => !costs.iter().enumerate().any(|(j, &c)| j.abs_diff(k) > 1 && c <= t),
         };
-        *o = WtaResult {
-            k: k as u16,
-            unique,
-            cost: best,
-            cost_prev_lane: lane(k.checked_sub(1)),
-            cost_next_lane: lane(Some(k + 1)),
-        };
+        out.set(
+            i,
+            WtaResult {
+                k: k as u16,
+                unique,
+                cost: best,
+                cost_prev_lane: lane(k.checked_sub(1)),
+                cost_next_lane: lane(Some(k + 1)),
+            },
+        );
     }
 }

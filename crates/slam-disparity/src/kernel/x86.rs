@@ -3,7 +3,7 @@
 
 use std::arch::x86_64::*;
 
-use super::{LANES, RowShape, WtaResult, finish_u16};
+use super::{LANES, RowShape, WtaResult, WtaRow, finish_u16};
 
 /// `|a - b|` of unsigned bytes.
 #[inline(always)]
@@ -211,7 +211,7 @@ impl<V: Copy> WindowSums<V> for InMemory<'_> {
 /// AVX2 must be available; `colsum` holds `(out.len() + 2 radius) * dp` lanes, `sums` holds `dp` lanes,
 /// `dp` is a multiple of 16 and `1 <= d_count <= dp`; every cost fits `u16` below 0xFFFF.
 #[target_feature(enable = "avx2")]
-pub unsafe fn row_wta_avx2(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut [WtaResult], eval: &[bool]) {
+pub unsafe fn row_wta_avx2(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut WtaRow, eval: &[bool]) {
     // Up to 256 disparities the window sums are a fixed array the compiler keeps in registers
     // (spilling some beyond 8 groups, which still beats reloading them all); beyond, `sums`.
     let zero = _mm256_setzero_si256();
@@ -372,7 +372,7 @@ unsafe fn row_wta_avx2_with(
     colsum: &[u16],
     acc: impl WindowSums<__m256i>,
     near: &[u16],
-    out: &mut [WtaResult],
+    out: &mut WtaRow,
     eval: &[bool],
 ) {
     // SAFETY: the caller's contract, on a function compiled for AVX2.
@@ -393,7 +393,7 @@ pub(super) unsafe fn winner_search<V: Lanes16>(
     colsum: &[u16],
     mut acc: impl WindowSums<V>,
     near: &[u16],
-    out: &mut [WtaResult],
+    out: &mut WtaRow,
     eval: &[bool],
 ) {
     let (dp, w, lanes) = (shape.dp, 2 * shape.radius + 1, V::LANES);
@@ -418,7 +418,7 @@ pub(super) unsafe fn winner_search<V: Lanes16>(
                 acc.set(g, V::add(acc.get(g), V::load(cs.add(c * dp + g * lanes))));
             }
         }
-        for (i, o) in out.iter_mut().enumerate() {
+        for i in 0..out.len() {
             if i > 0 {
                 let enter = cs.add((i + w - 1) * dp);
                 let leave = cs.add((i - 1) * dp);
@@ -428,7 +428,7 @@ pub(super) unsafe fn winner_search<V: Lanes16>(
                 }
             }
             if !super::evaluates(eval, i) {
-                *o = WtaResult::SKIPPED;
+                out.set(i, WtaResult::SKIPPED);
                 continue;
             }
             // The last group's padding lanes never win.
@@ -451,7 +451,7 @@ pub(super) unsafe fn winner_search<V: Lanes16>(
                 let runner_up = u32::from(V::horizontal_min(far));
                 r.unique = shape.is_unique(r.cost, if runner_up == 0xFFFF { u32::MAX } else { runner_up });
             }
-            *o = r;
+            out.set(i, r);
         }
     }
 }
@@ -466,7 +466,7 @@ fn min_epu16_sse2(a: __m128i, b: __m128i) -> __m128i {
 /// # Safety
 /// SSE2 must be available; same contract as [`row_wta_avx2`].
 #[target_feature(enable = "sse2")]
-pub unsafe fn row_wta_sse2(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut [WtaResult], eval: &[bool]) {
+pub unsafe fn row_wta_sse2(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut WtaRow, eval: &[bool]) {
     // Up to 64 disparities (8 vectors of 8 lanes) the window sums stay in registers.
     let zero = _mm_setzero_si128();
     let Some((lanes, near)) = split_scratch(shape, sums) else { return };
@@ -493,7 +493,7 @@ unsafe fn row_wta_sse2_with(
     colsum: &[u16],
     mut acc: impl WindowSums<__m128i>,
     near: &[u16],
-    out: &mut [WtaResult],
+    out: &mut WtaRow,
     eval: &[bool],
 ) {
     let (dp, w) = (shape.dp, 2 * shape.radius + 1);
@@ -513,7 +513,7 @@ unsafe fn row_wta_sse2_with(
                 acc.set(v, _mm_add_epi16(acc.get(v), x));
             }
         }
-        for (i, o) in out.iter_mut().enumerate() {
+        for i in 0..out.len() {
             if i > 0 {
                 let enter = cs.add((i + w - 1) * dp);
                 let leave = cs.add((i - 1) * dp);
@@ -524,7 +524,7 @@ unsafe fn row_wta_sse2_with(
                 }
             }
             if !super::evaluates(eval, i) {
-                *o = WtaResult::SKIPPED;
+                out.set(i, WtaResult::SKIPPED);
                 continue;
             }
             // The padding lanes live in the last group of 16 (vectors vecs - 2 and vecs - 1).
@@ -562,7 +562,7 @@ unsafe fn row_wta_sse2_with(
                 let runner_up = _mm_cvtsi128_si32(m) as u32 & 0xFFFF;
                 r.unique = shape.is_unique(r.cost, if runner_up == 0xFFFF { u32::MAX } else { runner_up });
             }
-            *o = r;
+            out.set(i, r);
         }
     }
 }
