@@ -51,7 +51,11 @@ impl KdTree3 {
     }
 
     /// Exact nearest neighbour: (index, squared distance in metres squared).
-    #[inline]
+    ///
+    /// Kept out of line on purpose: inlined into the registration's correspondence loop (kiddo's
+    /// search is `inline(always)` all the way down) the traversal shared its registers with the
+    /// loop and ran 20-30 % slower (whole registrations 10-25 %, see the crate README).
+    #[inline(never)]
     pub fn nearest(&self, query: &[f32; 3]) -> (u32, f32) {
         let r = self.tree.query(query).nearest_one::<SquaredEuclidean<f32>>().execute();
         (r.item, r.distance)
@@ -70,8 +74,8 @@ impl KdTree3 {
     }
 
     /// Approximate nearest neighbour (searches the query's own leaf only): faster, and
-    /// usually exact once the clouds are close to aligned.
-    #[inline]
+    /// usually exact once the clouds are close to aligned. Out of line, as [`KdTree3::nearest`].
+    #[inline(never)]
     pub fn nearest_approx(&self, query: &[f32; 3]) -> (u32, f32) {
         let r = self.tree.query(query).nearest_one::<SquaredEuclidean<f32>>().approx().execute();
         (r.item, r.distance)
