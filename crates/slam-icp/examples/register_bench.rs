@@ -112,9 +112,12 @@ fn run() -> Result<(), String> {
         }
         times.sort_by(|a, b| a.total_cmp(b));
         let median = times.get(times.len() / 2).copied().unwrap_or(f64::NAN);
+        // The shared machine only ever adds time: the fastest call is the steadiest A/B measure.
+        let fastest = times.first().copied().unwrap_or(f64::NAN);
         let transforms: Vec<Vec<f64>> = outputs.iter().map(|r| row_major(&r.T_target_source)).collect();
         let json = serde_json::json!({
             "ms": median,
+            "min_ms": fastest,
             "transform": transforms.first(),
             "transforms": transforms,
             "iterations": outputs.first().map(|r| r.iterations),
