@@ -482,19 +482,35 @@ impl Band<'_> {
         let (Some(d_out), Some(c_out)) = (d_row.get_mut(g.x_lo..g.x_lo + n), c_row.get_mut(g.x_lo..g.x_lo + n)) else {
             return;
         };
-        let row = RowOutputs { disparity: d_out, cost: c_out, right: r_row };
+        let job = FinishRow {
+            geo: &g,
+            params: self.params,
+            wta,
+            right_key: &mut s.right_key,
+            valid: &mut s.valid,
+            disparity: d_out,
+            cost: c_out,
+            right: r_row,
+        };
         #[cfg(target_arch = "x86_64")]
         if matches!(self.path, SimdPath::Avx2 | SimdPath::Avx512) && SimdPath::Avx2.is_available() {
             // SAFETY: AVX2 is available (checked above).
-            unsafe { finish_winners_avx2(&g, self.params, wta, &mut s.right_key, &mut s.valid, row) };
+            unsafe { finish_winners_avx2(job) };
             return;
         }
-        finish_winners(&g, self.params, wta, &mut s.right_key, &mut s.valid, row);
+        finish_winners(job);
     }
 }
 
-/// The parts of one output row that [`finish_winners`] writes.
-struct RowOutputs<'a> {
+/// One row for [`finish_winners`]: its winners, scratch, and the parts of the outputs it writes.
+struct FinishRow<'a> {
+    geo: &'a Geometry,
+    params: &'a MatcherParams,
+    wta: &'a WtaRow,
+    /// Per right pixel, the best left winner mapping onto it (see `BandScratch::right_key`).
+    right_key: &'a mut [u64],
+    /// Per output, whether it passed uniqueness and the left-right check.
+    valid: &'a mut Vec<bool>,
     /// Left disparities of the searched columns `x_lo..x_hi`.
     disparity: &'a mut [f32],
     /// Their costs.
@@ -510,29 +526,15 @@ struct RowOutputs<'a> {
 /// AVX2 must be available.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn finish_winners_avx2(
-    g: &Geometry,
-    p: &MatcherParams,
-    wta: &WtaRow,
-    right_key: &mut [u64],
-    valid: &mut Vec<bool>,
-    row: RowOutputs<'_>,
-) {
-    finish_winners(g, p, wta, right_key, valid, row);
+unsafe fn finish_winners_avx2(job: FinishRow<'_>) {
+    finish_winners(job);
 }
 
 /// Validation (left-right check) and refinement of one row of winners, without branches on the
 /// data: validity changes from pixel to pixel, so the loops select rather than branch on it.
 #[inline(always)]
-fn finish_winners(
-    g: &Geometry,
-    p: &MatcherParams,
-    wta: &WtaRow,
-    right_key: &mut [u64],
-    valid: &mut Vec<bool>,
-    row: RowOutputs<'_>,
-) {
-    let RowOutputs { disparity: d_out, cost: c_out, right: r_row } = row;
+fn finish_winners(job: FinishRow<'_>) {
+    let FinishRow { geo: g, params: p, wta, right_key, valid, disparity: d_out, cost: c_out, right: r_row } = job;
     for (c, &v) in c_out.iter_mut().zip(&wta.cost) {
         *c = v;
     }
