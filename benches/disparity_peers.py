@@ -18,7 +18,9 @@ StereoBM as OpenCV grey. Both disparities are scored here by the same code: bad-
 with valid ground truth and a valid estimate, bad-2.0-all counting missing pixels as bad, density = share
 of valid-ground-truth pixels with an estimate. "speedup" = StereoBM ms / method ms at the same threads.
 
-Usage: python3 benches/disparity_peers.py [--iters 20] [--data DIR]
+"fastest" = the fastest single call (the shared machine only ever adds time).
+
+Usage: python3 benches/disparity_peers.py [--iters 20] [--rounds 1] [--data DIR]
 """
 import argparse
 import json
@@ -102,7 +104,7 @@ def stereo_bm(left, right, ndisp, raw, threads, iters):
         times.append((time.perf_counter() - t) * 1e3)
     d = disp.astype(np.float32) / 16.0
     d[disp < 0] = np.nan  # invalid = (minDisparity - 1) * 16
-    return float(np.median(times)), d
+    return float(np.median(times)), float(min(times)), d
 
 
 def ours(binary, lpath, rpath, ndisp, raw, threads, iters, tmp):
@@ -120,6 +122,9 @@ def ours(binary, lpath, rpath, ndisp, raw, threads, iters, tmp):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--iters", type=int, default=20)
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="alternate StereoBM and ours this many times per row (medians of the rounds' medians, "
+                         "fastest over all calls): bursts of load on a shared machine then hit both")
     ap.add_argument("--data", default=os.environ.get("SLAM_DATA", os.path.join(ROOT, "..", "shared", "data")))
     args = ap.parse_args()
 
@@ -161,20 +166,29 @@ def main():
         variants = [False, True] if name.startswith("motorcycle") else [False]
         for raw in variants:
             for threads in (1, 2):
-                bm_ms, bm_d = stereo_bm(l, r, nd, raw, threads, args.iters)
-                o, our_d = ours(binary, lp, rp, nd, raw, threads, args.iters, tmp)
-                peak_rss = max(peak_rss, o.get("peak_rss_kib", 0))
+                bm_med, bm_min, our_med, our_min = [], [], [], []
+                for _ in range(max(args.rounds, 1)):
+                    ms, fastest, bm_d = stereo_bm(l, r, nd, raw, threads, args.iters)
+                    bm_med.append(ms)
+                    bm_min.append(fastest)
+                    o, our_d = ours(binary, lp, rp, nd, raw, threads, args.iters, tmp)
+                    our_med.append(o["ms_per_frame"])
+                    our_min.append(o["min_ms"])
+                    peak_rss = max(peak_rss, o.get("peak_rss_kib", 0))
+                bm_ms, bm_fast = float(np.median(bm_med)), min(bm_min)
                 label = "raw SAD" if raw else "full"
-                for method, ms, d in [("StereoBM " + label, bm_ms, bm_d), ("slam-disparity " + label, o["ms_per_frame"], our_d)]:
+                for method, ms, fast, d in [("StereoBM " + label, bm_ms, bm_fast, bm_d),
+                                            ("slam-disparity " + label, float(np.median(our_med)), min(our_min), our_d)]:
                     m = metrics(d, g) if g is not None else None
-                    rows.append((name, method, threads, ms, bm_ms / ms, m))
+                    rows.append((name, method, threads, ms, bm_ms / ms, fast, bm_fast / fast, m))
 
     print()
-    print("| input | method | threads | ms/frame | speedup vs StereoBM | bad-2.0 est-only % | bad-2.0 all % | density % |")
-    print("|---|---|---|---|---|---|---|---|")
-    for name, method, threads, ms, ratio, m in rows:
+    print("| input | method | threads | ms/frame (median) | speedup vs StereoBM | fastest ms | speedup (fastest) "
+          "| bad-2.0 est-only % | bad-2.0 all % | density % |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for name, method, threads, ms, ratio, fast, fast_ratio, m in rows:
         acc = ("%.2f | %.2f | %.1f" % (m["bad_2"], m["bad_2_all"], m["density"])) if m else "- | - | -"
-        print(f"| {name} | {method} | {threads} | {ms:.2f} | {ratio:.2f}x | {acc} |")
+        print(f"| {name} | {method} | {threads} | {ms:.2f} | {ratio:.2f}x | {fast:.2f} | {fast_ratio:.2f}x | {acc} |")
     print(f"\nslam-disparity peak RSS (largest run): {peak_rss / 1024:.1f} MiB")
 
 
