@@ -6,6 +6,8 @@ covariances, kd-tree, ICP) and ours (crates/slam-icp/examples/register_bench.rs,
 release mode), then prints one table, and a convergence-basin table on the bunny pair.
 Cases: the Velodyne pair (0.25 and 0.1 m voxels), the bunny, and consecutive clouds made by our own
 disparity + cloud stages from a KITTI pair and a slam-sim lateral pair (ground-truth relative poses).
+Each cell reports the median over the passes and, as "fastest", each library's fastest call over all
+passes (this shared machine only ever adds time, so that ratio holds still when load comes in bursts).
 Usage: python3 benches/icp_peers.py [--data DIR] [--repeat 5] [--rounds 3] [--basin 100] [--only kitti-stereo,...]
 """
 import argparse, json, os, subprocess, sys, tempfile, time
@@ -32,12 +34,13 @@ def rot_trans_error(t_est, t_ref):
     return angle, np.linalg.norm(d[:3, 3])
 
 def median_ms(fn, repeat):
+    """Median and fastest of `repeat` calls (ms), and the last call's result."""
     times, out = [], None
     for _ in range(repeat):
         t0 = time.perf_counter()
         out = fn()
         times.append((time.perf_counter() - t0) * 1e3)
-    return sorted(times)[len(times) // 2], out
+    return sorted(times)[len(times) // 2], min(times), out
 
 def load(path):
     return np.asarray(o3d.io.read_point_cloud(path).points, dtype=np.float64)
@@ -53,7 +56,7 @@ def run_ours(src, tgt, voxel, method, threads, repeat, max_corr, init, approx=Fa
     if approx:
         cmd.append("--approx")
     out = json.loads(subprocess.check_output(cmd))
-    return out["ms"], [np.array(t).reshape(4, 4) for t in out["transforms"]]
+    return out["ms"], out["min_ms"], [np.array(t).reshape(4, 4) for t in out["transforms"]]
 
 def small_gicp_align(src_pts, tgt_pts, voxel, kind, threads, max_corr, init):
     return small_gicp.align(tgt_pts, src_pts, init_T_target_source=init, registration_type=kind,
@@ -117,14 +120,15 @@ def measure_round(cases, repeat, rows):
         sp, tp = load(src), load(tgt)
         for method, sg_kind, o3d_kind in [("p2p_svd", "ICP", "p2p"), ("p2p_gn", "ICP", None), ("plane", "PLANE_ICP", "plane"), ("gicp", "GICP", None)]:
             for threads in (1, 2):
-                base, t = median_ms(lambda: small_gicp_align(sp, tp, voxel, sg_kind, threads, max_corr, init), repeat)
-                rows.append((name, voxel, method, "small_gicp", threads, base, 1.0, *rot_trans_error(t, ref)))
+                base, fast, t = median_ms(lambda: small_gicp_align(sp, tp, voxel, sg_kind, threads, max_corr, init), repeat)
+                rows.append((name, voxel, method, "small_gicp", threads, base, 1.0, *rot_trans_error(t, ref), fast))
                 if o3d_kind and threads == 1:
-                    ms, t = median_ms(lambda: open3d_align(sp, tp, voxel, o3d_kind, max_corr, init), repeat)
-                    rows.append((name, voxel, method, "open3d", 1, ms, ms / base, *rot_trans_error(t, ref)))
+                    ms, ms_fast, t = median_ms(lambda: open3d_align(sp, tp, voxel, o3d_kind, max_corr, init), repeat)
+                    rows.append((name, voxel, method, "open3d", 1, ms, ms / base, *rot_trans_error(t, ref), ms_fast))
                 for approx in (False, True):
-                    ms, ts = run_ours(src, tgt, voxel, method, threads, repeat, max_corr, init, approx)
-                    rows.append((name, voxel, method, "ours-approx" if approx else "ours", threads, ms, ms / base, *rot_trans_error(ts[0], ref)))
+                    ms, ms_fast, ts = run_ours(src, tgt, voxel, method, threads, repeat, max_corr, init, approx)
+                    rows.append((name, voxel, method, "ours-approx" if approx else "ours", threads, ms, ms / base,
+                                 *rot_trans_error(ts[0], ref), ms_fast))
 
 def main():
     ap = argparse.ArgumentParser()
@@ -169,12 +173,18 @@ def main():
     cells = {}
     for r in rows:
         cells.setdefault(r[:5], []).append(r)
-    rows = [(*key, mid([r[5] for r in rs]), mid([r[6] for r in rs]), rs[0][7], rs[0][8]) for key, rs in cells.items()]
-    print(f"medians over {args.rounds} rounds of {args.repeat} calls per library and cell")
-    print("| dataset | voxel m | method | library | threads | ms | ratio vs small_gicp | rot err deg | trans err m |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    # The fastest call of each library over all rounds: this shared machine only ever adds time,
+    # so the ratio of the fastest calls is the steadier one when load comes in bursts.
+    fastest = {key: min(r[9] for r in rs) for key, rs in cells.items()}
+    rows = [(*key, mid([r[5] for r in rs]), mid([r[6] for r in rs]), rs[0][7], rs[0][8], fastest[key],
+             fastest[key] / fastest[(*key[:3], "small_gicp", key[4])]) for key, rs in cells.items()]
+    print(f"medians over {args.rounds} rounds of {args.repeat} calls per library and cell; fastest = the fastest call")
+    print("| dataset | voxel m | method | library | threads | ms | ratio vs small_gicp | fastest ms | ratio (fastest) "
+          "| rot err deg | trans err m |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r[0]} | {r[1]} | {r[2]} | {r[3]} | {r[4]} | {r[5]:.1f} | {r[6]:.2f} | {r[7]:.4f} | {r[8]:.4f} |")
+        print(f"| {r[0]} | {r[1]} | {r[2]} | {r[3]} | {r[4]} | {r[5]:.1f} | {r[6]:.2f} | {r[9]:.1f} | {r[10]:.2f} "
+              f"| {r[7]:.4f} | {r[8]:.4f} |")
 
     if args.basin <= 0:
         return
@@ -193,7 +203,7 @@ def main():
     print("| library | method | success rate |")
     print("|---|---|---|")
     for method in ("gicp", "plane", "p2p_svd"):
-        _, ts = run_ours(src, tgt, 0.002, method, 2, 1, basin_corr, None, inits_file=inits_file)
+        _, _, ts = run_ours(src, tgt, 0.002, method, 2, 1, basin_corr, None, inits_file=inits_file)
         print(f"| ours | {method} | {sum(map(ok, ts)) / len(ts):.2f} |")
     sg = [small_gicp_align(sp, tp, 0.002, "GICP", 2, basin_corr, t) for t in inits]
     print(f"| small_gicp | GICP | {sum(map(ok, sg)) / len(sg):.2f} |")
