@@ -167,17 +167,6 @@ impl WtaRow {
             (*k, *u, *c, *p, *n) = (r.k, r.unique, r.cost, r.cost_prev_lane, r.cost_next_lane);
         }
     }
-
-    /// Output `i`, if the row has it.
-    pub fn get(&self, i: usize) -> Option<WtaResult> {
-        Some(WtaResult {
-            k: *self.k.get(i)?,
-            unique: *self.unique.get(i)?,
-            cost: *self.cost.get(i)?,
-            cost_prev_lane: *self.cost_prev_lane.get(i)?,
-            cost_next_lane: *self.cost_next_lane.get(i)?,
-        })
-    }
 }
 
 /// Geometry shared by the kernels of one row.
