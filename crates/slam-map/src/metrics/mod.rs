@@ -12,8 +12,8 @@ use nalgebra::{Isometry3, Point3};
 use serde::Serialize;
 
 pub use relative::{
-    Drift, DriftAtLength, RelativeError, cumulative_distances, default_drift_lengths, drift, path_length,
-    rpe_per_distance, rpe_per_frames,
+    Drift, DriftAtLength, RelativeError, SEGMENT_LENGTH_TOLERANCE, cumulative_distances, default_drift_lengths, drift,
+    path_length, rpe_per_distance, rpe_per_frames,
 };
 pub use stats::ErrorStats;
 pub use umeyama::{Alignment, AlignmentTransform, umeyama};

@@ -150,6 +150,10 @@ pub fn rpe_per_distance(estimate: &[Isometry3<f64>], gt: &[Isometry3<f64>], dist
     })
 }
 
+/// Relative margin within which a segment's ground-truth distance counts as equal to its
+/// nominal length in [`drift`] (far above the round-off of summed steps, far below a step).
+pub const SEGMENT_LENGTH_TOLERANCE: f64 = 1e-9;
+
 /// Default drift lengths for a ground-truth path of `total_m` metres: multiples of a round
 /// step (1, 2 or 5 times a power of ten, the largest not above a fifth of the path), strictly
 /// shorter than the path. A ~60 m clip gives 10, 20, 30, 40, 50 m; 10 m gives 2, 4, 6, 8 m.
@@ -167,6 +171,12 @@ pub fn default_drift_lengths(total_m: f64) -> Vec<f64> {
 /// ends at the first frame whose ground-truth path distance exceeds the length; the error of
 /// the estimated motion over the segment is divided by the segment's ground-truth path length
 /// (or by the nominal length with `divide_by_nominal`, as the KITTI devkit does).
+///
+/// A distance within [`SEGMENT_LENGTH_TOLERANCE`] (relative) of the length does not exceed it:
+/// on a path of equal steps the lengths are often exact multiples of the step, and the
+/// round-off of the summed steps would otherwise decide which frame ends a segment (the same
+/// trajectory scored against poses read from a file and against the same poses computed in
+/// memory gave 1.116 % and 1.145 %).
 pub fn drift(
     estimate: &[Isometry3<f64>],
     gt: &[Isometry3<f64>],
@@ -189,7 +199,7 @@ pub fn drift(
         let mut last = 0;
         for first in (0..gt.len()).step_by(step_frames) {
             last = last.max(first);
-            while last < dist.len() && dist[last] <= dist[first] + len {
+            while last < dist.len() && dist[last] - dist[first] <= len * (1.0 + SEGMENT_LENGTH_TOLERANCE) {
                 last += 1;
             }
             if last >= dist.len() {

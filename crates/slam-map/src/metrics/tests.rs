@@ -146,6 +146,39 @@ fn rotational_drift_in_degrees_per_metre() {
 }
 
 #[test]
+fn drift_segments_do_not_depend_on_round_off() {
+    // 2 m in 75 steps of 2/75 m: the 0.4 m segments are exactly 15 steps. The same path
+    // built two ways (multiplied and accumulated) differs only by round-off, and a segment
+    // must end at the same frame in both.
+    let step = 2.0 / 75.0;
+    let multiplied: Vec<_> = (0..76).map(|k| Isometry3::translation(k as f64 * step, 0.0, 0.0)).collect();
+    let mut x = 0.0;
+    let accumulated: Vec<_> = (0..76)
+        .map(|k| {
+            if k > 0 {
+                x += step;
+            }
+            Isometry3::translation(x, 0.0, 0.0)
+        })
+        .collect();
+    // An estimate with an error that grows irregularly, so each segment end gives another error.
+    let est: Vec<_> = multiplied
+        .iter()
+        .enumerate()
+        .map(|(k, p)| p * Isometry3::translation(0.0, 1e-3 * (k as f64).sqrt() * (k as f64 * 0.7).sin(), 0.0))
+        .collect();
+    let lengths = [0.4, 0.8, 1.2, 1.6];
+    let a = drift(&est, &multiplied, &lengths, 1, false).unwrap();
+    let b = drift(&est, &accumulated, &lengths, 1, false).unwrap();
+    for (la, lb) in a.per_length.iter().zip(&b.per_length) {
+        assert_eq!(la.segments, lb.segments);
+        assert!((la.translation_pct - lb.translation_pct).abs() < 1e-9, "{la:?} vs {lb:?}");
+    }
+    // A segment of exactly 15 steps does not exceed 0.4 m: it ends one frame later (16 steps).
+    assert_eq!(a.per_length[0].segments, 76 - 16);
+}
+
+#[test]
 fn default_lengths() {
     assert_eq!(default_drift_lengths(59.86), vec![10.0, 20.0, 30.0, 40.0, 50.0]);
     assert_eq!(default_drift_lengths(10.0), vec![2.0, 4.0, 6.0, 8.0]);
