@@ -250,6 +250,12 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         mean(|r| r.timings.registration_ms),
         mean(|r| r.timings.map_ms)
     );
+    if let Some(preset) = args.input.strip_prefix("sim:") {
+        println!(
+            "  (the frames were rendered on the fly, on the same cores: the stage times include that contention; \
+             `slam-rs simulate {preset} --out DIR` with the same options, then `slam-rs run DIR`, times the pipeline alone)"
+        );
+    }
     println!(
         "{} keyframes, {} loop closures, {} failed registrations; map {} points ({:.1} MiB)",
         odometry.keyframes().len(),
