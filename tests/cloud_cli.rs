@@ -50,6 +50,13 @@ fn stereo_cloud_matches_the_rendered_depth() {
     ]);
     let cloud = slam_cloud::io::read_cloud(&out).unwrap();
     assert_eq!(cloud.len() as u64, r["points"].as_u64().unwrap());
+    // `info` reads the same file back: its count, colours and the depth range of the points.
+    let info = slam_rs(&["info", out.to_str().unwrap(), "--json"]);
+    assert_eq!(info["kind"], "point cloud");
+    assert_eq!(info["points"].as_u64().unwrap(), cloud.len() as u64);
+    assert_eq!(info["colours"], true);
+    let max_z = cloud.positions.iter().map(|p| p.z).fold(f32::MIN, f32::max);
+    assert!((info["extent"]["max_m"][2].as_f64().unwrap() - f64::from(max_z)).abs() < 1e-6, "{info}");
     assert!(cloud.colors.is_some());
     // The renderer's exact depth (z = fx * b / d) of the same frame.
     let gt = slam_camera::pfm::read_pfm(&seq.join("disp_l/000000.pfm")).unwrap();

@@ -10,7 +10,8 @@ use slam_camera::{StereoSource, Trajectory};
 #[derive(Debug, clap::Args)]
 pub struct InfoArgs {
     /// A KITTI sequence folder, a stereo folder (left/ right/), a Middlebury pair folder, a ROS 2
-    /// bag (.mcap or a rosbag2 folder) or a trajectory file (TUM or KITTI).
+    /// bag (.mcap or a rosbag2 folder), a point cloud (.ply, .pcd, .xyz) or a trajectory file
+    /// (TUM or KITTI).
     pub path: PathBuf,
     /// Print one JSON object instead of text.
     #[arg(long)]
@@ -30,6 +31,8 @@ pub fn run(args: InfoArgs) -> anyhow::Result<()> {
             return Ok(());
         }
         serde_json::to_value(&info)?
+    } else if path.is_file() && is_cloud_file(path) {
+        cloud_report(path)?
     } else if path.is_file() {
         let traj = Trajectory::read(path).with_context(|| format!("{} is not a trajectory file", path.display()))?;
         let length: f64 =
@@ -70,6 +73,35 @@ pub fn run(args: InfoArgs) -> anyhow::Result<()> {
         print_human(&report);
         Ok(())
     }
+}
+
+/// Whether `path` names a point-cloud file by its extension (`.txt` stays a trajectory).
+fn is_cloud_file(path: &std::path::Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| ["ply", "pcd", "xyz"].contains(&e.to_ascii_lowercase().as_str()))
+}
+
+/// Point count, attributes and extent of a point-cloud file.
+fn cloud_report(path: &std::path::Path) -> anyhow::Result<serde_json::Value> {
+    let cloud = slam_cloud::io::read_cloud(path)?;
+    let finite: Vec<_> = cloud.positions.iter().filter(|p| p.coords.iter().all(|v| v.is_finite())).collect();
+    let (mut min, mut max) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    let mut sum = [0.0f64; 3];
+    for p in &finite {
+        for a in 0..3 {
+            let v = f64::from(p[a]);
+            min[a] = min[a].min(v);
+            max[a] = max[a].max(v);
+            sum[a] += v;
+        }
+    }
+    let n = finite.len();
+    let extent = (n > 0).then(|| json!({"min_m": min, "max_m": max, "centroid_m": sum.map(|s| s / n as f64)}));
+    Ok(json!({
+        "kind": "point cloud", "path": path, "points": cloud.len(), "finite_points": n,
+        "colours": cloud.colors.is_some(), "normals": cloud.normals.is_some(), "extent": extent,
+    }))
 }
 
 fn print_bag(info: &slam_camera::bag::BagInfo) {
