@@ -221,7 +221,8 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         "wall_s": wall_s, "frames_per_s": n / wall_s,
         "mean_ms": {
             "disparity": mean(|r| r.timings.disparity_ms), "cloud": mean(|r| r.timings.cloud_ms),
-            "registration": mean(|r| r.timings.registration_ms), "map": mean(|r| r.timings.map_ms),
+            "registration": mean(|r| r.timings.registration_ms),
+            "local_map_wait": mean(|r| r.timings.local_map_wait_ms), "map": mean(|r| r.timings.map_ms),
             "total": mean(|r| r.timings.total_ms),
         },
         "final_map_ms": map_ms,
@@ -241,13 +242,15 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         return crate::output::print_json(&summary);
     }
     println!(
-        "{} frames in {:.1} s ({:.1} frames/s): disparity {:.1} ms, cloud {:.1} ms, registration {:.1} ms, map {:.1} ms per frame",
+        "{} frames in {:.1} s ({:.1} frames/s): disparity {:.1} ms, cloud {:.1} ms, registration {:.1} ms \
+         ({:.1} of it waiting for the local map), map {:.1} ms per frame",
         reports.len(),
         wall_s,
         n / wall_s,
         mean(|r| r.timings.disparity_ms),
         mean(|r| r.timings.cloud_ms),
         mean(|r| r.timings.registration_ms),
+        mean(|r| r.timings.local_map_wait_ms),
         mean(|r| r.timings.map_ms)
     );
     if let Some(preset) = args.input.strip_prefix("sim:") {

@@ -70,6 +70,14 @@ pub enum Error {
         /// Why, and what to try.
         message: String,
     },
+    /// Work handed to a thread of its own could not be started or did not finish.
+    #[error("{what}: background work failed: {message}")]
+    Background {
+        /// Which work.
+        what: &'static str,
+        /// Why.
+        message: String,
+    },
     /// A file could not be created or written.
     #[error("{path}: {source}")]
     Io {

@@ -41,7 +41,11 @@ pub struct StageTimings {
     pub cloud_ms: f64,
     /// Preparing the frame cloud and registering it.
     pub registration_ms: f64,
-    /// Keyframe insertion, local-map rebuild, loop closure.
+    /// Of `registration_ms`: waiting for the local map prepared in the background since the
+    /// last keyframe (see [`OdometrySettings::background_local_map`]).
+    pub local_map_wait_ms: f64,
+    /// Keyframe insertion, loop closure and the local-map rebuild (only its merge when the
+    /// map is prepared in the background).
     pub map_ms: f64,
     /// The whole frame.
     pub total_ms: f64,
@@ -128,6 +132,11 @@ pub struct StereoOdometry {
     /// The local map with coarser pyramid levels (4 and 2 voxels), built when a frame has no
     /// measured velocity to start from; dropped when the local map changes.
     coarse_target: Option<PreparedCloud>,
+    /// The next local map, being prepared on a thread of its own while the next frame's
+    /// disparity and cloud are computed; it replaces `target` before that frame registers.
+    pending_target: Option<std::thread::JoinHandle<Result<(PreparedCloud, PointCloud)>>>,
+    /// How long the current frame waited for `pending_target`.
+    local_map_wait: Duration,
     /// Per processed frame: its keyframe and `T_keyframe_frame`.
     frames: Vec<(usize, Isometry3<f64>, f64)>,
     last_pose: Isometry3<f64>,
@@ -235,6 +244,8 @@ impl StereoOdometry {
             target: None,
             target_cloud: PointCloud::default(),
             coarse_target: None,
+            pending_target: None,
+            local_map_wait: Duration::ZERO,
             frames: Vec::new(),
             last_pose: Isometry3::identity(),
             velocity: Isometry3::identity(),
@@ -511,6 +522,7 @@ impl StereoOdometry {
         start: Instant,
     ) -> Result<FrameReport> {
         let t_disparity = start.elapsed();
+        self.local_map_wait = Duration::ZERO;
         let mut cloud = self.frame_cloud(frame)?;
         let voxel_m = match (self.voxel_m, self.max_depth_m) {
             (Some(v), Some(_)) => v,
@@ -557,6 +569,7 @@ impl StereoOdometry {
         // off, and a robust kernel narrows the basin (large residuals stop pulling), so the frame
         // first converges coarse to fine (4, 2, 1 voxels) without the kernel, then refines.
         let coarse_start = self.tracked_frames < 2 && prior.is_none();
+        self.install_pending_target()?;
         if coarse_start && self.target.is_some() {
             self.ensure_coarse_target(voxel_m)?;
         }
@@ -672,6 +685,7 @@ impl StereoOdometry {
                 disparity_ms: ms(t_disparity),
                 cloud_ms: ms(t_cloud.saturating_sub(t_disparity)),
                 registration_ms: ms(t_registration.saturating_sub(t_cloud)),
+                local_map_wait_ms: ms(self.local_map_wait),
                 map_ms: ms(total.saturating_sub(t_registration)),
                 total_ms: ms(total),
             },
@@ -732,9 +746,38 @@ impl StereoOdometry {
             }
         }
         let settings = keeping_geometry(&merged, self.prepare_settings(voxel_m));
-        self.target = Some(PreparedCloud::named(&merged, &settings, "local map")?);
-        self.target_cloud = merged;
         self.coarse_target = None;
+        let job = move || -> Result<(PreparedCloud, PointCloud)> {
+            Ok((PreparedCloud::named(&merged, &settings, "local map")?, merged))
+        };
+        if !self.settings.background_local_map {
+            let (target, cloud) = job()?;
+            self.target = Some(target);
+            self.target_cloud = cloud;
+            return Ok(());
+        }
+        // A superseded job (none is pending here: every registration installs it) would
+        // simply finish unread.
+        let handle = std::thread::Builder::new().name("local map".into()).spawn(job).map_err(|e| {
+            Error::Background { what: "local map", message: format!("cannot start its preparation thread: {e}") }
+        })?;
+        self.pending_target = Some(handle);
+        Ok(())
+    }
+
+    /// Waits for a local map being prepared in the background and makes it the target.
+    fn install_pending_target(&mut self) -> Result<()> {
+        if let Some(handle) = self.pending_target.take() {
+            let start = Instant::now();
+            let (target, cloud) = handle.join().map_err(|_| Error::Background {
+                what: "local map",
+                message: "its preparation thread panicked".into(),
+            })??;
+            self.target = Some(target);
+            self.target_cloud = cloud;
+            self.coarse_target = None;
+            self.local_map_wait = start.elapsed();
+        }
         Ok(())
     }
 
@@ -848,6 +891,32 @@ mod tests {
             odo.process(&seq.frame(i).unwrap().into_stereo_frame().unwrap()).unwrap();
         }
         odo
+    }
+
+    #[test]
+    fn background_local_map_gives_the_same_trajectory() {
+        // The circle turns 4 deg per frame: a keyframe (and a new local map) every few frames.
+        let config = SimConfig { width: 320, height: 240, seed: 7, ..SimConfig::default() };
+        let seq = Preset::Circle.sequence(&config).unwrap();
+        let run = |background: bool| {
+            let settings = OdometrySettings {
+                loop_closure: false,
+                background_local_map: background,
+                ..OdometrySettings::default()
+            };
+            let mut odo = StereoOdometry::new(*seq.rig(), settings).unwrap();
+            for i in 0..12 {
+                odo.process(&seq.frame(i).unwrap().into_stereo_frame().unwrap()).unwrap();
+            }
+            (odo.trajectory(), odo.keyframes().len())
+        };
+        let (in_line, keyframes) = run(false);
+        let (background, keyframes_bg) = run(true);
+        assert!(keyframes >= 3, "only {keyframes} keyframes: the test needs local-map changes");
+        assert_eq!(keyframes, keyframes_bg);
+        for (a, b) in in_line.iter().zip(&background) {
+            assert_eq!(a.to_homogeneous(), b.to_homogeneous());
+        }
     }
 
     /// Worst translation error (metres) over the first `frames` frames of a preset at 320x240

@@ -68,6 +68,10 @@ pub struct OdometrySettings {
     pub loop_max_rmse_voxels: f64,
     /// Voxel of the global map, metres; `None`: the registration voxel.
     pub map_voxel_m: Option<f32>,
+    /// Prepare each new local map (downsampling, covariances, kd-tree) on a thread of its own,
+    /// while the next frame's disparity and cloud are computed; it is waited for before that
+    /// frame registers, so results are the same either way. `false`: in line.
+    pub background_local_map: bool,
 }
 
 impl Default for OdometrySettings {
@@ -96,6 +100,7 @@ impl Default for OdometrySettings {
             loop_min_fitness: 0.6,
             loop_max_rmse_voxels: 0.6,
             map_voxel_m: None,
+            background_local_map: true,
         }
     }
 }
