@@ -750,7 +750,9 @@ impl StereoOdometry {
         let job = move || -> Result<(PreparedCloud, PointCloud)> {
             Ok((PreparedCloud::named(&merged, &settings, "local map")?, merged))
         };
-        if !self.settings.background_local_map {
+        // Called from inside a rayon pool (a caller limiting its threads), a thread of its own
+        // would run the preparation on the global pool instead: keep it in line there.
+        if !self.settings.background_local_map || rayon::current_thread_index().is_some() {
             let (target, cloud) = job()?;
             self.target = Some(target);
             self.target_cloud = cloud;
@@ -914,8 +916,12 @@ mod tests {
         let (background, keyframes_bg) = run(true);
         assert!(keyframes >= 3, "only {keyframes} keyframes: the test needs local-map changes");
         assert_eq!(keyframes, keyframes_bg);
-        for (a, b) in in_line.iter().zip(&background) {
+        // Inside a caller's pool the map is prepared in line (same results, same pool).
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let (in_pool, _) = pool.install(|| run(true));
+        for ((a, b), c) in in_line.iter().zip(&background).zip(&in_pool) {
             assert_eq!(a.to_homogeneous(), b.to_homogeneous());
+            assert_eq!(a.to_homogeneous(), c.to_homogeneous());
         }
     }
 

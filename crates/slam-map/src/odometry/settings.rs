@@ -70,7 +70,9 @@ pub struct OdometrySettings {
     pub map_voxel_m: Option<f32>,
     /// Prepare each new local map (downsampling, covariances, kd-tree) on a thread of its own,
     /// while the next frame's disparity and cloud are computed; it is waited for before that
-    /// frame registers, so results are the same either way. `false`: in line.
+    /// frame registers, so results are the same either way. `false`: in line (as it always is
+    /// when the odometry runs inside a rayon pool, whose thread budget a thread of its own
+    /// would escape).
     pub background_local_map: bool,
 }
 
