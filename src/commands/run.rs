@@ -139,7 +139,9 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     let start = Instant::now();
-    for item in source.by_ref() {
+    // One frame of look-ahead: its disparity is computed while the current frame registers.
+    let mut frames = source.by_ref().peekable();
+    while let Some(item) = frames.next() {
         let frame = match item {
             Ok(f) => f,
             Err(e) => {
@@ -149,8 +151,10 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
             }
         };
         let prior = motion_prior.as_mut().and_then(|p| p.next_motion(&frame));
-        let report =
-            odometry.process_with_prior(&frame, prior.as_ref()).with_context(|| format!("frame {}", frame.index))?;
+        let next = frames.peek().and_then(|n| n.as_ref().ok());
+        let report = odometry
+            .process_with_lookahead(&frame, prior.as_ref(), next)
+            .with_context(|| format!("frame {}", frame.index))?;
         if let Some(dir) = &args.export_clouds {
             slam_cloud::io::write_cloud(&dir.join(format!("{:06}.ply", frame.index)), odometry.last_cloud())?;
         }

@@ -262,11 +262,14 @@ fn run_source(
     let mut reports = Vec::new();
     let mut skipped = Vec::new();
     let start = Instant::now();
-    for item in (&mut *source).take(max_frames.unwrap_or(usize::MAX)) {
+    // One frame of look-ahead: its disparity is computed while the current frame registers.
+    let mut frames = (&mut *source).take(max_frames.unwrap_or(usize::MAX)).peekable();
+    while let Some(item) = frames.next() {
         match item {
             Ok(frame) => {
                 let motion = prior.as_mut().and_then(|p| p.next_motion(&frame));
-                reports.push(odometry.process_with_prior(&frame, motion.as_ref())?);
+                let next = frames.peek().and_then(|n| n.as_ref().ok());
+                reports.push(odometry.process_with_lookahead(&frame, motion.as_ref(), next)?);
             }
             Err(e) => skipped.push(e.to_string()),
         }

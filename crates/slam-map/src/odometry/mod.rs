@@ -35,7 +35,9 @@ const MIN_FRAME_POINTS: usize = 30;
 /// Wall time of each stage for one frame, milliseconds.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct StageTimings {
-    /// Block matching.
+    /// Block matching (when it was computed ahead by
+    /// [`StereoOdometry::process_with_lookahead`], the time it took on its own thread, not part
+    /// of `total_ms`).
     pub disparity_ms: f64,
     /// Back-projection and downsampling.
     pub cloud_ms: f64,
@@ -137,6 +139,8 @@ pub struct StereoOdometry {
     pending_target: Option<std::thread::JoinHandle<Result<(PreparedCloud, PointCloud)>>>,
     /// How long the current frame waited for `pending_target`.
     local_map_wait: Duration,
+    /// How long the current frame's disparity took (on its own thread when computed ahead).
+    disparity_time: Duration,
     /// Per processed frame: its keyframe and `T_keyframe_frame`.
     frames: Vec<(usize, Isometry3<f64>, f64)>,
     last_pose: Isometry3<f64>,
@@ -147,6 +151,32 @@ pub struct StereoOdometry {
     loops: Vec<LoopClosure>,
     /// The last frame's back-projected cloud (camera frame, before downsampling).
     last_cloud: PointCloud,
+    /// The next frame's disparity, computed while this frame registered
+    /// ([`StereoOdometry::process_with_lookahead`]).
+    ahead: Option<AheadDisparity>,
+    /// The matcher of those disparities (the frame matcher's settings) and a spare buffer.
+    ahead_matcher: Option<Matcher>,
+    spare_disparity: Option<DisparityImage>,
+}
+
+/// A frame's disparity computed ahead of its turn, and what it was computed for.
+#[derive(Debug)]
+struct AheadDisparity {
+    index: usize,
+    timestamp_s: f64,
+    params: MatcherParams,
+    disparity: DisparityImage,
+    elapsed: Duration,
+}
+
+impl AheadDisparity {
+    /// Whether this is `frame`'s disparity under the matcher settings `params`.
+    fn is_for(&self, frame: &StereoFrame, params: &MatcherParams) -> bool {
+        self.index == frame.index
+            && self.timestamp_s.to_bits() == frame.timestamp_s.to_bits()
+            && self.params == *params
+            && (self.disparity.width, self.disparity.height) == (frame.width(), frame.height())
+    }
 }
 
 /// A uniform number in [0, 1) from a frame and point index (splitmix64).
@@ -246,6 +276,7 @@ impl StereoOdometry {
             coarse_target: None,
             pending_target: None,
             local_map_wait: Duration::ZERO,
+            disparity_time: Duration::ZERO,
             frames: Vec::new(),
             last_pose: Isometry3::identity(),
             velocity: Isometry3::identity(),
@@ -253,6 +284,9 @@ impl StereoOdometry {
             graph: PoseGraph::new(),
             loops: Vec::new(),
             last_cloud: PointCloud::default(),
+            ahead: None,
+            ahead_matcher: None,
+            spare_disparity: None,
         })
     }
 
@@ -487,7 +521,76 @@ impl StereoOdometry {
         frame: &StereoFrame,
         motion_prior: Option<&Isometry3<f64>>,
     ) -> Result<FrameReport> {
+        self.process_with_lookahead(frame, motion_prior, None)
+    }
+
+    /// [`StereoOdometry::process_with_prior`] that also computes the disparity of `next`, the
+    /// frame that will be processed after this one, on a thread of its own while this frame
+    /// registers. When `next` then comes in, its disparity is taken from there (it is computed
+    /// with the same matcher settings, so results are the same as without the look-ahead; a
+    /// frame that is not the announced one is matched as usual). Its `disparity_ms` is then the
+    /// time that computation took on its thread, overlapped with the previous frame.
+    pub fn process_with_lookahead(
+        &mut self,
+        frame: &StereoFrame,
+        motion_prior: Option<&Isometry3<f64>>,
+        next: Option<&StereoFrame>,
+    ) -> Result<FrameReport> {
         let start = Instant::now();
+        self.check_frame(frame, motion_prior)?;
+        let params = *self.matcher.params();
+        let precomputed = match self.ahead.take() {
+            Some(mut ahead) if ahead.is_for(frame, &params) => {
+                std::mem::swap(&mut self.disparity, &mut ahead.disparity);
+                self.spare_disparity = Some(ahead.disparity);
+                Some(ahead.elapsed)
+            }
+            stale => {
+                self.spare_disparity = stale.map(|a| a.disparity).or(self.spare_disparity.take());
+                self.matcher.compute_into(&frame.left, &frame.right, &mut self.disparity)?;
+                None
+            }
+        };
+        // Only once the first frame has settled the matcher's settings (its pixel step).
+        let settled = self.voxel_m.is_some() && self.max_depth_m.is_some();
+        let next = next.filter(|n| settled && (n.width(), n.height()) == (self.rig.width, self.rig.height));
+        let Some(next) = next else {
+            return self.process_disparity(frame, motion_prior, start, precomputed);
+        };
+        let mut matcher = match self.ahead_matcher.take() {
+            Some(m) if *m.params() == params => m,
+            _ => Matcher::new(params)?.with_path(self.matcher.path()),
+        };
+        let mut buffer = self.spare_disparity.take().unwrap_or_else(|| DisparityImage::new_invalid(0, 0));
+        std::thread::scope(|scope| {
+            let job = scope.spawn(move || {
+                let t = Instant::now();
+                let matched = matcher.compute_into(&next.left, &next.right, &mut buffer);
+                (matcher, buffer, matched, t.elapsed())
+            });
+            let report = self.process_disparity(frame, motion_prior, start, precomputed);
+            // A failed (or panicked) look-ahead leaves nothing ahead: that frame is matched again
+            // in its turn, which reports its error there.
+            if let Ok((matcher, disparity, matched, elapsed)) = job.join() {
+                self.ahead_matcher = Some(matcher);
+                if matched.is_ok() {
+                    self.ahead = Some(AheadDisparity {
+                        index: next.index,
+                        timestamp_s: next.timestamp_s,
+                        params,
+                        disparity,
+                        elapsed,
+                    });
+                } else {
+                    self.spare_disparity = Some(disparity);
+                }
+            }
+            report
+        })
+    }
+
+    /// Checks a frame's size and prior before it is processed.
+    fn check_frame(&self, frame: &StereoFrame, motion_prior: Option<&Isometry3<f64>>) -> Result<()> {
         if let Some(prior) = motion_prior
             && !prior.to_homogeneous().iter().all(|v| v.is_finite())
         {
@@ -509,19 +612,20 @@ impl StereoOdometry {
                 ),
             });
         }
-        self.matcher.compute_into(&frame.left, &frame.right, &mut self.disparity)?;
-        self.process_disparity(frame, motion_prior, start)
+        Ok(())
     }
 
     /// The rest of [`StereoOdometry::process_with_prior`] once `self.disparity` holds the
-    /// frame's disparity.
+    /// frame's disparity (`precomputed`: how long it took when it was computed ahead).
     fn process_disparity(
         &mut self,
         frame: &StereoFrame,
         motion_prior: Option<&Isometry3<f64>>,
         start: Instant,
+        precomputed: Option<Duration>,
     ) -> Result<FrameReport> {
         let t_disparity = start.elapsed();
+        self.disparity_time = precomputed.unwrap_or(t_disparity);
         self.local_map_wait = Duration::ZERO;
         let mut cloud = self.frame_cloud(frame)?;
         let voxel_m = match (self.voxel_m, self.max_depth_m) {
@@ -682,7 +786,7 @@ impl StereoOdometry {
             condition_ratio,
             flags,
             timings: StageTimings {
-                disparity_ms: ms(t_disparity),
+                disparity_ms: ms(self.disparity_time),
                 cloud_ms: ms(t_cloud.saturating_sub(t_disparity)),
                 registration_ms: ms(t_registration.saturating_sub(t_cloud)),
                 local_map_wait_ms: ms(self.local_map_wait),
@@ -925,6 +1029,40 @@ mod tests {
         }
     }
 
+    #[test]
+    fn lookahead_disparities_give_the_same_trajectory() {
+        let config = SimConfig { width: 320, height: 240, seed: 3, ..SimConfig::default() };
+        let seq = Preset::Lateral.sequence(&config).unwrap();
+        let frames: Vec<StereoFrame> = (0..8).map(|i| seq.frame(i).unwrap().into_stereo_frame().unwrap()).collect();
+        // Frame 6 is announced after frame 5 but never processed: frame 7 must be matched anew.
+        let order = [0, 1, 2, 3, 4, 5, 7];
+        let announced = |k: usize| match order[k] {
+            5 => frames.get(6),
+            _ => order.get(k + 1).map(|&j| &frames[j]),
+        };
+        let settings = OdometrySettings { loop_closure: false, ..OdometrySettings::default() };
+        let mut plain = StereoOdometry::new(*seq.rig(), settings.clone()).unwrap();
+        let mut ahead = StereoOdometry::new(*seq.rig(), settings).unwrap();
+        let mut used = Vec::new();
+        for (k, &i) in order.iter().enumerate() {
+            let params = *ahead.matcher.params();
+            if ahead.ahead.as_ref().is_some_and(|a| a.is_for(&frames[i], &params)) {
+                used.push(i);
+            }
+            plain.process(&frames[i]).unwrap();
+            ahead.process_with_lookahead(&frames[i], None, announced(k)).unwrap();
+            // Bit for bit (NaN marks invalid pixels, and NaN != NaN).
+            let bits = |o: &StereoOdometry| o.last_disparity().data_px.iter().map(|d| d.to_bits()).collect::<Vec<_>>();
+            assert!(bits(&plain) == bits(&ahead), "frame {i}: the disparities differ");
+        }
+        // The first frame settles the matcher (its pixel step): from frame 2 on each announced
+        // frame's disparity comes from ahead, except frame 7's.
+        assert_eq!(used, vec![2, 3, 4, 5]);
+        for (a, b) in plain.trajectory().iter().zip(&ahead.trajectory()) {
+            assert_eq!(a.to_homogeneous(), b.to_homogeneous());
+        }
+    }
+
     /// Worst translation error (metres) over the first `frames` frames of a preset at 320x240
     /// when the odometry is fed the renderer's exact disparities (plus `shift_px`) instead of
     /// matched ones.
@@ -939,7 +1077,7 @@ mod tests {
             let truth: Vec<f32> = sim.disparity_px.iter().map(|d| d + shift_px).collect();
             let frame = sim.into_stereo_frame().unwrap();
             odo.disparity = DisparityImage { width: frame.width(), height: frame.height(), data_px: truth };
-            let report = odo.process_disparity(&frame, None, Instant::now()).unwrap();
+            let report = odo.process_disparity(&frame, None, Instant::now(), None).unwrap();
             let error = (first_inv * seq.poses()[i]).inverse() * report.T_world_camera;
             worst = worst.max(error.translation.vector.norm());
         }
