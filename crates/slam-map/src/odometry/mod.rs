@@ -39,7 +39,7 @@ pub struct StageTimings {
     /// [`StereoOdometry::process_with_lookahead`], the time it took on its own thread, not part
     /// of `total_ms`).
     pub disparity_ms: f64,
-    /// Back-projection and downsampling.
+    /// Back-projection and downsampling (when computed ahead, their time on that thread).
     pub cloud_ms: f64,
     /// Preparing the frame cloud and registering it.
     pub registration_ms: f64,
@@ -141,6 +141,8 @@ pub struct StereoOdometry {
     local_map_wait: Duration,
     /// How long the current frame's disparity took (on its own thread when computed ahead).
     disparity_time: Duration,
+    /// How long its clouds took on their own thread, when they were computed ahead.
+    cloud_time: Option<Duration>,
     /// Per processed frame: its keyframe and `T_keyframe_frame`.
     frames: Vec<(usize, Isometry3<f64>, f64)>,
     last_pose: Isometry3<f64>,
@@ -159,23 +161,120 @@ pub struct StereoOdometry {
     spare_disparity: Option<DisparityImage>,
 }
 
-/// A frame's disparity computed ahead of its turn, and what it was computed for.
+/// A frame's disparity and clouds computed ahead of its turn, and what they were computed with.
 #[derive(Debug)]
 struct AheadDisparity {
     index: usize,
     timestamp_s: f64,
     params: MatcherParams,
+    /// The disparity, its offset already added by the cloud stage.
     disparity: DisparityImage,
     elapsed: Duration,
+    clouds: AheadClouds,
 }
 
 impl AheadDisparity {
-    /// Whether this is `frame`'s disparity under the matcher settings `params`.
-    fn is_for(&self, frame: &StereoFrame, params: &MatcherParams) -> bool {
+    /// Whether this is `frame`'s disparity under the matcher settings `params` and its clouds
+    /// under the cloud stage `stage`.
+    fn is_for(&self, frame: &StereoFrame, params: &MatcherParams, stage: Option<&CloudStage>) -> bool {
         self.index == frame.index
             && self.timestamp_s.to_bits() == frame.timestamp_s.to_bits()
             && self.params == *params
             && (self.disparity.width, self.disparity.height) == (frame.width(), frame.height())
+            && stage == Some(&self.clouds.stage)
+    }
+}
+
+/// Clouds computed ahead, and the stage that made them.
+#[derive(Debug)]
+struct AheadClouds {
+    stage: CloudStage,
+    cloud: PointCloud,
+    down: PointCloud,
+    elapsed: Duration,
+}
+
+/// What was computed ahead for the frame being processed.
+#[derive(Debug)]
+struct Precomputed {
+    disparity: Duration,
+    clouds: AheadClouds,
+}
+
+/// The cloud stage of a settled odometry (its sizes resolved by the first frame), as plain
+/// values: a frame's disparity to its back-projected cloud and its registration cloud, the
+/// same on any thread.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct CloudStage {
+    rig: StereoRig,
+    disparity_offset_px: f32,
+    min_depth_m: f32,
+    far_depth_m: f32,
+    pixel_step: u32,
+    voxel_m: f32,
+    point_to_point: bool,
+    depth_taper: f32,
+    max_depth_m: f32,
+}
+
+impl CloudStage {
+    /// Back-projects `disparity` (adding the offset to it first) into a coloured camera-frame
+    /// cloud.
+    fn back_project(&self, disparity: &mut DisparityImage, frame: &StereoFrame) -> Result<PointCloud> {
+        if self.disparity_offset_px != 0.0 {
+            // NaN (invalid) stays NaN.
+            disparity.data_px.iter_mut().for_each(|d| *d += self.disparity_offset_px);
+        }
+        let opts = slam_cloud::DisparityToCloud {
+            min_depth_m: self.min_depth_m,
+            max_depth_m: self.far_depth_m,
+            pixel_step: self.pixel_step,
+            ..slam_cloud::DisparityToCloud::default()
+        };
+        let mut cloud = slam_cloud::from_disparity(disparity, &self.rig, Some(&frame.left), &opts)?;
+        cloud.pixels = None;
+        Ok(cloud)
+    }
+
+    /// The registration cloud of a back-projected cloud: voxel centroids (or, for the
+    /// point-to-point metrics, a uniform sample as large), thinned in the soft depth band.
+    fn registration_cloud(&self, cloud: &PointCloud, frame_index: usize) -> Result<PointCloud> {
+        if cloud.is_empty() {
+            return Ok(PointCloud::default());
+        }
+        let mut down = if self.point_to_point {
+            // As many points as there are occupied voxels, sampled uniformly.
+            match occupied_voxel_count(&cloud.positions, self.voxel_m)? {
+                0 => PointCloud::default(),
+                voxels => uniform_sample(cloud, cloud.len().div_ceil(voxels))?,
+            }
+        } else {
+            voxel_downsample(cloud, self.voxel_m, VoxelMode::Centroid)?
+        };
+        self.taper_far_points(&mut down, frame_index)?;
+        Ok(down)
+    }
+
+    /// Thins the registration points in the soft band around the depth limit: a point at depth
+    /// `z` stays with probability `((1 + t) L - z) / (2 t L)`, drawn from a hash of the frame
+    /// and point index (deterministic). A hard cut at a noisy depth keeps the points whose noise
+    /// happens to bring them nearer, a bias of about a noise sigma that moves with the camera; a
+    /// linear ramp of width `2 t L` shrinks it to about `sigma^2 / (t L)`.
+    fn taper_far_points(&self, down: &mut PointCloud, frame_index: usize) -> Result<()> {
+        let t = self.depth_taper;
+        if t <= 0.0 {
+            // Back-projection already cut at the limit.
+            return Ok(());
+        }
+        let limit = self.max_depth_m;
+        let (near, far) = (limit * (1.0 - t), limit * (1.0 + t));
+        let keep: Vec<bool> = down
+            .positions
+            .iter()
+            .enumerate()
+            .map(|(i, p)| p.z <= near || (p.z < far && unit_hash(frame_index, i) < (far - p.z) / (far - near)))
+            .collect();
+        Ok(down.retain_mask(&keep)?)
     }
 }
 
@@ -277,6 +376,7 @@ impl StereoOdometry {
             pending_target: None,
             local_map_wait: Duration::ZERO,
             disparity_time: Duration::ZERO,
+            cloud_time: None,
             frames: Vec::new(),
             last_pose: Isometry3::identity(),
             velocity: Isometry3::identity(),
@@ -354,26 +454,25 @@ impl StereoOdometry {
         self.max_depth_m() * (1.0 + self.settings.depth_taper)
     }
 
-    /// Thins the registration points in the soft band around the depth limit: a point at depth
-    /// `z` stays with probability `((1 + t) L - z) / (2 t L)`, drawn from a hash of the frame
-    /// and point index (deterministic). A hard cut at a noisy depth keeps the points whose noise
-    /// happens to bring them nearer, a bias of about a noise sigma that moves with the camera; a
-    /// linear ramp of width `2 t L` shrinks it to about `sigma^2 / (t L)`.
-    fn taper_far_points(&self, down: &mut PointCloud, frame_index: usize) -> Result<()> {
-        let t = self.settings.depth_taper;
-        if t <= 0.0 {
-            // Back-projection already cut at the limit.
-            return Ok(());
+    /// The cloud stage with the sizes known so far (the voxel is 0 until the first frame
+    /// resolves it; [`Self::settled_cloud_stage`] is the one to run).
+    fn cloud_stage(&self) -> CloudStage {
+        CloudStage {
+            rig: self.rig,
+            disparity_offset_px: self.settings.disparity_offset_px as f32,
+            min_depth_m: self.settings.min_depth_m,
+            far_depth_m: self.far_depth_m(),
+            pixel_step: self.pixel_step,
+            voxel_m: self.voxel_m.unwrap_or(0.0),
+            point_to_point: self.point_to_point(),
+            depth_taper: self.settings.depth_taper,
+            max_depth_m: self.max_depth_m(),
         }
-        let limit = self.max_depth_m();
-        let (near, far) = (limit * (1.0 - t), limit * (1.0 + t));
-        let keep: Vec<bool> = down
-            .positions
-            .iter()
-            .enumerate()
-            .map(|(i, p)| p.z <= near || (p.z < far && unit_hash(frame_index, i) < (far - p.z) / (far - near)))
-            .collect();
-        Ok(down.retain_mask(&keep)?)
+    }
+
+    /// The cloud stage once the first frame has resolved the voxel and the depth limit.
+    fn settled_cloud_stage(&self) -> Option<CloudStage> {
+        (self.voxel_m.is_some() && self.max_depth_m.is_some()).then(|| self.cloud_stage())
     }
 
     /// Resolves the scene-dependent sizes from the first frame's cloud: the depth limit
@@ -413,24 +512,6 @@ impl StereoOdometry {
             self.matcher = Matcher::new(params).map(|m| m.with_path(self.matcher.path()))?;
         }
         Ok(voxel)
-    }
-
-    /// Back-projects the current disparity into a coloured camera-frame cloud.
-    fn frame_cloud(&mut self, frame: &StereoFrame) -> Result<PointCloud> {
-        let offset_px = self.settings.disparity_offset_px as f32;
-        if offset_px != 0.0 {
-            // NaN (invalid) stays NaN.
-            self.disparity.data_px.iter_mut().for_each(|d| *d += offset_px);
-        }
-        let opts = slam_cloud::DisparityToCloud {
-            min_depth_m: self.settings.min_depth_m,
-            max_depth_m: self.far_depth_m(),
-            pixel_step: self.pixel_step,
-            ..slam_cloud::DisparityToCloud::default()
-        };
-        let mut cloud = slam_cloud::from_disparity(&self.disparity, &self.rig, Some(&frame.left), &opts)?;
-        cloud.pixels = None;
-        Ok(cloud)
     }
 
     /// The stereo noise model, when the registration uses it.
@@ -524,12 +605,13 @@ impl StereoOdometry {
         self.process_with_lookahead(frame, motion_prior, None)
     }
 
-    /// [`StereoOdometry::process_with_prior`] that also computes the disparity of `next`, the
-    /// frame that will be processed after this one, on a thread of its own while this frame
-    /// registers. When `next` then comes in, its disparity is taken from there (it is computed
-    /// with the same matcher settings, so results are the same as without the look-ahead; a
-    /// frame that is not the announced one is matched as usual). Its `disparity_ms` is then the
-    /// time that computation took on its thread, overlapped with the previous frame.
+    /// [`StereoOdometry::process_with_prior`] that also computes the disparity and the clouds of
+    /// `next`, the frame that will be processed after this one, on a thread of its own while
+    /// this frame registers. When `next` then comes in, they are taken from there (computed with
+    /// the same matcher settings and cloud stage, so results are the same as without the
+    /// look-ahead; a frame that is not the announced one is matched as usual). Its
+    /// `disparity_ms` and `cloud_ms` are then the times they took on that thread, overlapped
+    /// with the previous frame. The first frame is never ahead: it settles the sizes.
     pub fn process_with_lookahead(
         &mut self,
         frame: &StereoFrame,
@@ -539,11 +621,12 @@ impl StereoOdometry {
         let start = Instant::now();
         self.check_frame(frame, motion_prior)?;
         let params = *self.matcher.params();
+        let stage = self.settled_cloud_stage();
         let precomputed = match self.ahead.take() {
-            Some(mut ahead) if ahead.is_for(frame, &params) => {
+            Some(mut ahead) if ahead.is_for(frame, &params, stage.as_ref()) => {
                 std::mem::swap(&mut self.disparity, &mut ahead.disparity);
                 self.spare_disparity = Some(ahead.disparity);
-                Some(ahead.elapsed)
+                Some(Precomputed { disparity: ahead.elapsed, clouds: ahead.clouds })
             }
             stale => {
                 self.spare_disparity = stale.map(|a| a.disparity).or(self.spare_disparity.take());
@@ -551,10 +634,10 @@ impl StereoOdometry {
                 None
             }
         };
-        // Only once the first frame has settled the matcher's settings (its pixel step).
-        let settled = self.voxel_m.is_some() && self.max_depth_m.is_some();
-        let next = next.filter(|n| settled && (n.width(), n.height()) == (self.rig.width, self.rig.height));
-        let Some(next) = next else {
+        // Only once the first frame has settled the matcher's settings (its pixel step) and the
+        // cloud stage's sizes.
+        let next = next.filter(|n| (n.width(), n.height()) == (self.rig.width, self.rig.height));
+        let (Some(next), Some(stage)) = (next, stage) else {
             return self.process_disparity(frame, motion_prior, start, precomputed);
         };
         let mut matcher = match self.ahead_matcher.take() {
@@ -566,23 +649,26 @@ impl StereoOdometry {
             let job = scope.spawn(move || {
                 let t = Instant::now();
                 let matched = matcher.compute_into(&next.left, &next.right, &mut buffer);
-                (matcher, buffer, matched, t.elapsed())
+                let elapsed = t.elapsed();
+                let t = Instant::now();
+                let clouds = matched.map_err(Error::from).and_then(|()| {
+                    let cloud = stage.back_project(&mut buffer, next)?;
+                    let down = stage.registration_cloud(&cloud, next.index)?;
+                    Ok(AheadClouds { stage, cloud, down, elapsed: t.elapsed() })
+                });
+                (matcher, buffer, elapsed, clouds)
             });
             let report = self.process_disparity(frame, motion_prior, start, precomputed);
             // A failed (or panicked) look-ahead leaves nothing ahead: that frame is matched again
             // in its turn, which reports its error there.
-            if let Ok((matcher, disparity, matched, elapsed)) = job.join() {
+            if let Ok((matcher, disparity, elapsed, clouds)) = job.join() {
                 self.ahead_matcher = Some(matcher);
-                if matched.is_ok() {
-                    self.ahead = Some(AheadDisparity {
-                        index: next.index,
-                        timestamp_s: next.timestamp_s,
-                        params,
-                        disparity,
-                        elapsed,
-                    });
-                } else {
-                    self.spare_disparity = Some(disparity);
+                match clouds {
+                    Ok(clouds) => {
+                        let (index, timestamp_s) = (next.index, next.timestamp_s);
+                        self.ahead = Some(AheadDisparity { index, timestamp_s, params, disparity, elapsed, clouds });
+                    }
+                    Err(_) => self.spare_disparity = Some(disparity),
                 }
             }
             report
@@ -622,15 +708,27 @@ impl StereoOdometry {
         frame: &StereoFrame,
         motion_prior: Option<&Isometry3<f64>>,
         start: Instant,
-        precomputed: Option<Duration>,
+        precomputed: Option<Precomputed>,
     ) -> Result<FrameReport> {
         let t_disparity = start.elapsed();
-        self.disparity_time = precomputed.unwrap_or(t_disparity);
+        self.disparity_time = precomputed.as_ref().map_or(t_disparity, |p| p.disparity);
         self.local_map_wait = Duration::ZERO;
-        let mut cloud = self.frame_cloud(frame)?;
-        let voxel_m = match (self.voxel_m, self.max_depth_m) {
-            (Some(v), Some(_)) => v,
-            _ => self.resolve_scene_sizes(&mut cloud)?,
+        let ahead_clouds = precomputed.map(|p| p.clouds);
+        let (cloud, down, voxel_m) = match (self.settled_cloud_stage(), ahead_clouds) {
+            (Some(stage), Some(ahead)) if ahead.stage == stage => {
+                self.cloud_time = Some(ahead.elapsed);
+                (ahead.cloud, ahead.down, stage.voxel_m)
+            }
+            _ => {
+                self.cloud_time = None;
+                let mut cloud = self.cloud_stage().back_project(&mut self.disparity, frame)?;
+                let voxel_m = match (self.voxel_m, self.max_depth_m) {
+                    (Some(v), Some(_)) => v,
+                    _ => self.resolve_scene_sizes(&mut cloud)?,
+                };
+                let down = self.cloud_stage().registration_cloud(&cloud, frame.index)?;
+                (cloud, down, voxel_m)
+            }
         };
         // The predicted motion since the previous frame: the prior when given (the first frame
         // has no previous one), else constant velocity.
@@ -638,21 +736,6 @@ impl StereoOdometry {
         let step = prior.copied().unwrap_or(self.velocity);
         let prediction = self.last_pose * step;
         let mut flags = FrameFlags { motion_prior: prior.is_some(), ..FrameFlags::default() };
-        let down = if cloud.is_empty() {
-            PointCloud::default()
-        } else {
-            let mut down = if self.point_to_point() {
-                // As many points as there are occupied voxels, sampled uniformly.
-                match occupied_voxel_count(&cloud.positions, voxel_m)? {
-                    0 => PointCloud::default(),
-                    voxels => uniform_sample(&cloud, cloud.len().div_ceil(voxels))?,
-                }
-            } else {
-                voxel_downsample(&cloud, voxel_m, VoxelMode::Centroid)?
-            };
-            self.taper_far_points(&mut down, frame.index)?;
-            down
-        };
         let t_cloud = start.elapsed();
         let registration_points = down.len();
         if registration_points < MIN_FRAME_POINTS {
@@ -787,7 +870,7 @@ impl StereoOdometry {
             flags,
             timings: StageTimings {
                 disparity_ms: ms(self.disparity_time),
-                cloud_ms: ms(t_cloud.saturating_sub(t_disparity)),
+                cloud_ms: ms(self.cloud_time.unwrap_or(t_cloud.saturating_sub(t_disparity))),
                 registration_ms: ms(t_registration.saturating_sub(t_cloud)),
                 local_map_wait_ms: ms(self.local_map_wait),
                 map_ms: ms(total.saturating_sub(t_registration)),
@@ -1045,8 +1128,8 @@ mod tests {
         let mut ahead = StereoOdometry::new(*seq.rig(), settings).unwrap();
         let mut used = Vec::new();
         for (k, &i) in order.iter().enumerate() {
-            let params = *ahead.matcher.params();
-            if ahead.ahead.as_ref().is_some_and(|a| a.is_for(&frames[i], &params)) {
+            let (params, stage) = (*ahead.matcher.params(), ahead.settled_cloud_stage());
+            if ahead.ahead.as_ref().is_some_and(|a| a.is_for(&frames[i], &params, stage.as_ref())) {
                 used.push(i);
             }
             plain.process(&frames[i]).unwrap();
@@ -1054,6 +1137,7 @@ mod tests {
             // Bit for bit (NaN marks invalid pixels, and NaN != NaN).
             let bits = |o: &StereoOdometry| o.last_disparity().data_px.iter().map(|d| d.to_bits()).collect::<Vec<_>>();
             assert!(bits(&plain) == bits(&ahead), "frame {i}: the disparities differ");
+            assert_eq!(plain.last_cloud().positions, ahead.last_cloud().positions, "frame {i}");
         }
         // The first frame settles the matcher (its pixel step): from frame 2 on each announced
         // frame's disparity comes from ahead, except frame 7's.
@@ -1273,7 +1357,7 @@ mod tests {
             (0..n).map(|i| Point3::new(0.0, 0.0, 2.0 + 4.0 * (i as f32 + 0.5) / n as f32)).collect(),
         );
         let mut thinned = cloud.clone();
-        odo.taper_far_points(&mut thinned, 7).unwrap();
+        odo.cloud_stage().taper_far_points(&mut thinned, 7).unwrap();
         let count = |c: &PointCloud, lo: f32, hi: f32| c.positions.iter().filter(|p| p.z >= lo && p.z < hi).count();
         assert_eq!(count(&thinned, 2.0, 3.0), count(&cloud, 2.0, 3.0), "points nearer than the band are all kept");
         assert_eq!(count(&thinned, 5.0, 7.0), 0, "points beyond the band are all dropped");
@@ -1286,10 +1370,10 @@ mod tests {
         }
         // Deterministic per frame, different between frames.
         let mut again = cloud.clone();
-        odo.taper_far_points(&mut again, 7).unwrap();
+        odo.cloud_stage().taper_far_points(&mut again, 7).unwrap();
         assert_eq!(again, thinned);
         let mut other = cloud.clone();
-        odo.taper_far_points(&mut other, 8).unwrap();
+        odo.cloud_stage().taper_far_points(&mut other, 8).unwrap();
         assert_ne!(other, thinned);
         // A taper of 1 or more (or negative, or NaN) is refused.
         for bad in [1.0, -0.1, f32::NAN] {
