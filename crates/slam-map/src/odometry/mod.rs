@@ -611,7 +611,8 @@ impl StereoOdometry {
     /// the same matcher settings and cloud stage, so results are the same as without the
     /// look-ahead; a frame that is not the announced one is matched as usual). Its
     /// `disparity_ms` and `cloud_ms` are then the times they took on that thread, overlapped
-    /// with the previous frame. The first frame is never ahead: it settles the sizes.
+    /// with the previous frame. The first frame is never ahead: it settles the sizes. Inside a
+    /// rayon pool (a caller limiting its threads) `next` is ignored.
     pub fn process_with_lookahead(
         &mut self,
         frame: &StereoFrame,
@@ -635,8 +636,10 @@ impl StereoOdometry {
             }
         };
         // Only once the first frame has settled the matcher's settings (its pixel step) and the
-        // cloud stage's sizes.
-        let next = next.filter(|n| (n.width(), n.height()) == (self.rig.width, self.rig.height));
+        // cloud stage's sizes; and not inside a caller's rayon pool, whose thread budget a thread
+        // of its own would escape (as for the local map).
+        let in_pool = rayon::current_thread_index().is_some();
+        let next = next.filter(|n| !in_pool && (n.width(), n.height()) == (self.rig.width, self.rig.height));
         let (Some(next), Some(stage)) = (next, stage) else {
             return self.process_disparity(frame, motion_prior, start, precomputed);
         };
