@@ -86,18 +86,14 @@ fn is_cloud_file(path: &std::path::Path) -> bool {
 fn cloud_report(path: &std::path::Path) -> anyhow::Result<serde_json::Value> {
     let cloud = slam_cloud::io::read_cloud(path)?;
     let finite: Vec<_> = cloud.positions.iter().filter(|p| p.coords.iter().all(|v| v.is_finite())).collect();
-    let (mut min, mut max) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-    let mut sum = [0.0f64; 3];
-    for p in &finite {
-        for a in 0..3 {
-            let v = f64::from(p[a]);
-            min[a] = min[a].min(v);
-            max[a] = max[a].max(v);
-            sum[a] += v;
-        }
-    }
     let n = finite.len();
-    let extent = (n > 0).then(|| json!({"min_m": min, "max_m": max, "centroid_m": sum.map(|s| s / n as f64)}));
+    let extent = cloud.aabb().map(|b| {
+        let corner = |p: nalgebra::Point3<f32>| [f64::from(p.x), f64::from(p.y), f64::from(p.z)];
+        let sum = finite
+            .iter()
+            .fold([0.0f64; 3], |s, p| [s[0] + f64::from(p.x), s[1] + f64::from(p.y), s[2] + f64::from(p.z)]);
+        json!({"min_m": corner(b.min), "max_m": corner(b.max), "centroid_m": sum.map(|s| s / n as f64)})
+    });
     Ok(json!({
         "kind": "point cloud", "path": path, "points": cloud.len(), "finite_points": n,
         "colours": cloud.colors.is_some(), "normals": cloud.normals.is_some(), "extent": extent,

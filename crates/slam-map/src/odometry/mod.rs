@@ -717,12 +717,13 @@ impl StereoOdometry {
         self.disparity_time = precomputed.as_ref().map_or(t_disparity, |p| p.disparity);
         self.local_map_wait = Duration::ZERO;
         let ahead_clouds = precomputed.map(|p| p.clouds);
-        let (cloud, down, voxel_m) = match (self.settled_cloud_stage(), ahead_clouds) {
-            (Some(stage), Some(ahead)) if ahead.stage == stage => {
+        // Clouds computed ahead were checked against the settled stage (`AheadDisparity::is_for`).
+        let (cloud, down, voxel_m) = match ahead_clouds {
+            Some(ahead) => {
                 self.cloud_time = Some(ahead.elapsed);
-                (ahead.cloud, ahead.down, stage.voxel_m)
+                (ahead.cloud, ahead.down, ahead.stage.voxel_m)
             }
-            _ => {
+            None => {
                 self.cloud_time = None;
                 let mut cloud = self.cloud_stage().back_project(&mut self.disparity, frame)?;
                 let voxel_m = match (self.voxel_m, self.max_depth_m) {
@@ -936,7 +937,6 @@ impl StereoOdometry {
             }
         }
         let settings = keeping_geometry(&merged, self.prepare_settings(voxel_m));
-        self.coarse_target = None;
         let job = move || -> Result<(PreparedCloud, PointCloud)> {
             Ok((PreparedCloud::named(&merged, &settings, "local map")?, merged))
         };
@@ -944,8 +944,7 @@ impl StereoOdometry {
         // would run the preparation on the global pool instead: keep it in line there.
         if !self.settings.background_local_map || rayon::current_thread_index().is_some() {
             let (target, cloud) = job()?;
-            self.target = Some(target);
-            self.target_cloud = cloud;
+            self.set_target(target, cloud);
             return Ok(());
         }
         // A superseded job (none is pending here: every registration installs it) would
@@ -965,12 +964,17 @@ impl StereoOdometry {
                 what: "local map",
                 message: "its preparation thread panicked".into(),
             })??;
-            self.target = Some(target);
-            self.target_cloud = cloud;
-            self.coarse_target = None;
+            self.set_target(target, cloud);
             self.local_map_wait = start.elapsed();
         }
         Ok(())
+    }
+
+    /// Makes a prepared local map (and its merged cloud) the registration target.
+    fn set_target(&mut self, target: PreparedCloud, cloud: PointCloud) {
+        self.target = Some(target);
+        self.target_cloud = cloud;
+        self.coarse_target = None;
     }
 
     /// Verifies the nearest old keyframes (up to three) as loop candidates and, when one is
