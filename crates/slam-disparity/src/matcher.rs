@@ -348,7 +348,8 @@ impl Band<'_> {
             }
             None => None,
         };
-        kernel::update_colsums(self.path, &mut s.colsum, g.shape.dp, l_add, &r_add, sub);
+        let max_diff = self.params.prefilter.max_pixel_difference();
+        kernel::update_colsums(self.path, &mut s.colsum, g.shape.dp, l_add, &r_add, sub, max_diff);
         if let Some(tex) = self.texture {
             let row = |y: usize| tex.get(y * g.width + c0..y * g.width + c0 + n).unwrap_or(&[]);
             for (c, &v) in s.tex_colsum.iter_mut().zip(row(y_add)) {

@@ -4,7 +4,10 @@
 
 use std::arch::x86_64::*;
 
-use super::x86::{InMemory, Lanes16, WindowSums, first_lane, split_scratch, update_columns, winner_search};
+use super::x86::{
+    ByteDeltas, InMemory, Lanes16, WindowSums, first_lane, split_scratch, update_columns, update_columns_small,
+    winner_search,
+};
 use super::{RowShape, WtaRow};
 
 /// Lanes per AVX-512 vector of u16.
@@ -23,6 +26,15 @@ pub unsafe fn update_colsums_avx512(
 ) {
     // SAFETY: the caller's contract, on a function compiled for AVX-512 BW.
     unsafe { update_columns::<__m512i>(colsum, dp, l_add, r_add, sub) }
+}
+
+/// # Safety
+/// AVX-512 BW must be available; as [`update_colsums_avx512`] with `sub` given, and every `|l - r|`
+/// of the four rows is at most 127.
+#[target_feature(enable = "avx512f,avx512bw")]
+pub unsafe fn update_colsums_small_avx512(colsum: &mut [u16], dp: usize, add: (&[u8], &[u8]), sub: (&[u8], &[u8])) {
+    // SAFETY: the caller's contract, on a function compiled for AVX-512 BW.
+    unsafe { update_columns_small::<__m512i>(colsum, dp, add, sub) }
 }
 
 /// # Safety
@@ -108,6 +120,37 @@ impl Lanes16 for __m512i {
         // Comparison masks are one bit per lane already: the first set bit is the winner.
         // SAFETY: AVX-512 BW is available (caller contract).
         first_lane::<WIDE, 1>(groups, |g| unsafe { _mm512_cmpeq_epi16_mask(get(g), value) })
+    }
+}
+
+impl ByteDeltas for __m512i {
+    type Bytes = __m512i;
+    #[inline(always)]
+    unsafe fn splat_bytes(v: u8) -> Self::Bytes {
+        // SAFETY: AVX-512 BW is available (caller contract).
+        unsafe { _mm512_set1_epi8(v as i8) }
+    }
+    #[inline(always)]
+    unsafe fn load_bytes(p: *const u8) -> Self::Bytes {
+        // SAFETY: as the caller's contract.
+        unsafe { _mm512_loadu_si512(p as *const __m512i) }
+    }
+    #[inline(always)]
+    unsafe fn absdiff_bytes(a: Self::Bytes, b: Self::Bytes) -> Self::Bytes {
+        // SAFETY: AVX-512 BW is available (caller contract).
+        unsafe { _mm512_or_si512(_mm512_subs_epu8(a, b), _mm512_subs_epu8(b, a)) }
+    }
+    #[inline(always)]
+    unsafe fn sub_bytes(a: Self::Bytes, b: Self::Bytes) -> Self::Bytes {
+        // SAFETY: AVX-512 BW is available (caller contract).
+        unsafe { _mm512_sub_epi8(a, b) }
+    }
+    #[inline(always)]
+    unsafe fn widen_signed(v: Self::Bytes) -> (Self, Self) {
+        // SAFETY: AVX-512 BW is available (caller contract).
+        unsafe {
+            (_mm512_cvtepi8_epi16(_mm512_castsi512_si256(v)), _mm512_cvtepi8_epi16(_mm512_extracti64x4_epi64(v, 1)))
+        }
     }
 }
 

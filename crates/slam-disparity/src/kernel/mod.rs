@@ -236,7 +236,8 @@ pub fn uniqueness_threshold(best: u32, ratio: u32) -> Option<u32> {
 }
 
 /// Adds `|l_add[i] - r_add[i + k]|` (minus `|l_sub[i] - r_sub[i + k]|`) to `colsum[i * dp + k]` for every column
-/// `i` of `l_add` and lane `k < dp`.
+/// `i` of `l_add` and lane `k < dp`. `max_pixel_difference` bounds every `|l - r|` of the rows (255
+/// for raw images; at most 127 lets the x86 kernels subtract the two rows' differences as bytes).
 pub fn update_colsums(
     path: SimdPath,
     colsum: &mut [u16],
@@ -244,6 +245,7 @@ pub fn update_colsums(
     l_add: &[u8],
     r_add: &[u8],
     sub: Option<(&[u8], &[u8])>,
+    max_pixel_difference: u32,
 ) {
     let n = l_add.len();
     let shapes_ok = dp.is_multiple_of(LANES)
@@ -253,6 +255,24 @@ pub fn update_colsums(
     if !shapes_ok || n == 0 {
         scalar::update_colsums(colsum, dp, l_add, r_add, sub);
         return;
+    }
+    #[cfg(target_arch = "x86_64")]
+    if let (Some(sub), true) = (sub, max_pixel_difference <= 127) {
+        match path {
+            SimdPath::Avx512 if path.is_available() && dp.is_multiple_of(avx512::WIDE) => {
+                // SAFETY: AVX-512 BW is available (checked above), dp is a multiple of 32, the slice
+                // lengths were checked in `shapes_ok` and the differences are bounded by 127.
+                unsafe { avx512::update_colsums_small_avx512(colsum, dp, (l_add, r_add), sub) };
+                return;
+            }
+            SimdPath::Avx2 | SimdPath::Avx512 if SimdPath::Avx2.is_available() => {
+                // SAFETY: AVX2 is available (checked above), the slice lengths were checked in
+                // `shapes_ok` and the differences are bounded by 127.
+                unsafe { x86::update_colsums_small_avx2(colsum, dp, (l_add, r_add), sub) };
+                return;
+            }
+            _ => {}
+        }
     }
     match path {
         #[cfg(target_arch = "x86_64")]

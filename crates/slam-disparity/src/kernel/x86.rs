@@ -69,6 +69,114 @@ pub(super) unsafe fn update_columns<V: Lanes16>(
     }
 }
 
+/// [`update_columns`] for a row added and a row removed whose pixel differences are at most 127:
+/// `|l_add - r_add| - |l_sub - r_sub|` then fits a signed byte, so both differences and their
+/// difference are taken on full byte vectors (twice the lanes of the `u16` sums) and only the
+/// result is widened. The same integer sums, so bit-identical to [`update_columns`].
+///
+/// # Safety
+/// As [`update_columns`] with `sub` given; every `|l - r|` of the four rows is at most 127.
+#[inline(always)]
+pub(super) unsafe fn update_columns_small<V: ByteDeltas>(
+    colsum: &mut [u16],
+    dp: usize,
+    (l_add, r_add): (&[u8], &[u8]),
+    (l_sub, r_sub): (&[u8], &[u8]),
+) {
+    let cs = colsum.as_mut_ptr();
+    // Groups of `2 V::LANES` lanes from byte vectors; an odd last group of `V::LANES` as before.
+    let pairs = dp / (2 * V::LANES) * (2 * V::LANES);
+    for (i, (&la, &ls)) in l_add.iter().zip(l_sub).enumerate() {
+        // SAFETY: column i has dp lanes inside colsum, the right rows have i + dp bytes (caller
+        // contract); the instruction set is there.
+        unsafe {
+            let c0 = cs.add(i * dp);
+            let (ra, rs) = (r_add.as_ptr().add(i), r_sub.as_ptr().add(i));
+            let (lav, lsv) = (V::splat_bytes(la), V::splat_bytes(ls));
+            for g in (0..pairs).step_by(2 * V::LANES) {
+                let delta = V::sub_bytes(
+                    V::absdiff_bytes(V::load_bytes(ra.add(g)), lav),
+                    V::absdiff_bytes(V::load_bytes(rs.add(g)), lsv),
+                );
+                let (lo, hi) = V::widen_signed(delta);
+                V::store(c0.add(g), V::add(V::load(c0.add(g)), lo));
+                V::store(c0.add(g + V::LANES), V::add(V::load(c0.add(g + V::LANES)), hi));
+            }
+            if pairs < dp {
+                let (a, s) = (V::absdiff_widened(ra.add(pairs), la), V::absdiff_widened(rs.add(pairs), ls));
+                V::store(c0.add(pairs), V::sub(V::add(V::load(c0.add(pairs)), a), s));
+            }
+        }
+    }
+}
+
+/// Byte vectors of twice [`Lanes16::LANES`] lanes, for [`update_columns_small`].
+pub(super) trait ByteDeltas: Lanes16 {
+    /// A vector of `2 LANES` bytes.
+    type Bytes: Copy;
+    /// # Safety
+    /// The instruction set must be available (also for every method below).
+    unsafe fn splat_bytes(v: u8) -> Self::Bytes;
+    /// # Safety
+    /// `p` points at `2 LANES` readable bytes.
+    unsafe fn load_bytes(p: *const u8) -> Self::Bytes;
+    /// `|a - b|` per byte.
+    ///
+    /// # Safety
+    /// As [`ByteDeltas::splat_bytes`].
+    unsafe fn absdiff_bytes(a: Self::Bytes, b: Self::Bytes) -> Self::Bytes;
+    /// `a - b` per byte (wrapping).
+    ///
+    /// # Safety
+    /// As [`ByteDeltas::splat_bytes`].
+    unsafe fn sub_bytes(a: Self::Bytes, b: Self::Bytes) -> Self::Bytes;
+    /// The low and the high `LANES` bytes, sign-extended to 16-bit lanes.
+    ///
+    /// # Safety
+    /// As [`ByteDeltas::splat_bytes`].
+    unsafe fn widen_signed(v: Self::Bytes) -> (Self, Self);
+}
+
+impl ByteDeltas for __m256i {
+    type Bytes = __m256i;
+    #[inline(always)]
+    unsafe fn splat_bytes(v: u8) -> Self::Bytes {
+        // SAFETY: AVX2 is available (caller contract).
+        unsafe { _mm256_set1_epi8(v as i8) }
+    }
+    #[inline(always)]
+    unsafe fn load_bytes(p: *const u8) -> Self::Bytes {
+        // SAFETY: as the caller's contract.
+        unsafe { _mm256_loadu_si256(p as *const __m256i) }
+    }
+    #[inline(always)]
+    unsafe fn absdiff_bytes(a: Self::Bytes, b: Self::Bytes) -> Self::Bytes {
+        // SAFETY: AVX2 is available (caller contract).
+        unsafe { _mm256_or_si256(_mm256_subs_epu8(a, b), _mm256_subs_epu8(b, a)) }
+    }
+    #[inline(always)]
+    unsafe fn sub_bytes(a: Self::Bytes, b: Self::Bytes) -> Self::Bytes {
+        // SAFETY: AVX2 is available (caller contract).
+        unsafe { _mm256_sub_epi8(a, b) }
+    }
+    #[inline(always)]
+    unsafe fn widen_signed(v: Self::Bytes) -> (Self, Self) {
+        // SAFETY: AVX2 is available (caller contract).
+        unsafe {
+            (_mm256_cvtepi8_epi16(_mm256_castsi256_si128(v)), _mm256_cvtepi8_epi16(_mm256_extracti128_si256(v, 1)))
+        }
+    }
+}
+
+/// # Safety
+/// AVX2 must be available; as [`update_colsums_avx2`] with `sub` given, and every `|l - r|` of the
+/// four rows is at most 127.
+#[target_feature(enable = "avx2")]
+pub unsafe fn update_colsums_small_avx2(colsum: &mut [u16], dp: usize, add: (&[u8], &[u8]), sub: (&[u8], &[u8])) {
+    // SAFETY: the caller's contract, on a function compiled for AVX2.
+    unsafe { update_columns_small::<__m256i>(colsum, dp, add, sub) }
+}
+
 /// # Safety
 /// SSE2 must be available; same slice contract as [`update_colsums_avx2`].
 #[target_feature(enable = "sse2")]
