@@ -34,6 +34,8 @@ pub struct SpeckleScratch {
 struct BandRuns {
     runs: Vec<Run>,
     parent: Vec<u32>,
+    /// The current row's [`row_codes`].
+    codes: Vec<u8>,
     /// Where the runs of the band's first and last rows start and end.
     first_row: Range<usize>,
     last_row: Range<usize>,
@@ -64,25 +66,48 @@ fn union(parent: &mut [u32], a: u32, b: u32) {
     }
 }
 
-/// Appends the runs of one row to `runs`.
-fn row_runs(row: &[f32], y: u32, max_diff_px: f32, runs: &mut Vec<Run>) {
-    let mut x = 0;
-    while x < row.len() {
-        if !row[x].is_finite() {
-            x += 1;
-            continue;
+/// Per pixel of a row: bit 0 set when valid, bit 1 when it continues the run of its left
+/// neighbour (both valid and within the tolerance); so 0 = invalid, 1 = starts a run, 3 = continues one.
+fn row_codes(row: &[f32], max_diff_px: f32, codes: &mut Vec<u8>) {
+    codes.clear();
+    codes.resize(row.len(), 0);
+    let (Some(first), Some(&d0)) = (codes.first_mut(), row.first()) else { return };
+    *first = u8::from(d0.is_finite());
+    // Equal-length slices and bit tests only, so that the compiler vectorises the pass.
+    let n = row.len();
+    let (cur, prev, out) = (&row[1..n], &row[..n - 1], &mut codes[1..n]);
+    let finite = |v: f32| u8::from((v.to_bits() & 0x7FFF_FFFF) < 0x7F80_0000);
+    for i in 0..out.len() {
+        let (d, p) = (cur[i], prev[i]);
+        let close = u8::from((d - p).abs() <= max_diff_px);
+        out[i] = finite(d) | ((finite(d) & finite(p) & close) << 1);
+    }
+}
+
+/// The first position from `x` whose code differs from `value`, eight codes at a time.
+fn skip_codes(codes: &[u8], mut x: usize, value: u8) -> usize {
+    let pattern = u64::from_le_bytes([value; 8]);
+    while let Some(Ok(bytes)) = codes.get(x..x + 8).map(<[u8; 8]>::try_from) {
+        let differs = u64::from_le_bytes(bytes) ^ pattern;
+        if differs != 0 {
+            return x + (differs.trailing_zeros() / 8) as usize;
         }
-        let x0 = x;
-        let mut prev = row[x];
+        x += 8;
+    }
+    while codes.get(x) == Some(&value) {
         x += 1;
-        while let Some(&d) = row.get(x) {
-            if !(d.is_finite() && (d - prev).abs() <= max_diff_px) {
-                break;
-            }
-            prev = d;
-            x += 1;
-        }
-        runs.push(Run { y, x0: x0 as u32, x1: x as u32 });
+    }
+    x
+}
+
+/// Appends the runs of one row (its [`row_codes`]) to `runs`.
+fn row_runs(codes: &[u8], y: u32, runs: &mut Vec<Run>) {
+    let mut x = skip_codes(codes, 0, 0);
+    while x < codes.len() {
+        // `x` starts a run (code 1: the code before it is not 3); it goes on while codes are 3.
+        let end = skip_codes(codes, x + 1, 3);
+        runs.push(Run { y, x0: x as u32, x1: end as u32 });
+        x = skip_codes(codes, end, 0);
     }
 }
 
@@ -127,7 +152,8 @@ fn band_runs(band: &[f32], y0: usize, width: usize, max_diff_px: f32, out: &mut 
     let mut prev_rows = 0..0;
     for (dy, row) in band.chunks_exact(width).enumerate() {
         let first = out.runs.len();
-        row_runs(row, (y0 + dy) as u32, max_diff_px, &mut out.runs);
+        row_codes(row, max_diff_px, &mut out.codes);
+        row_runs(&out.codes, (y0 + dy) as u32, &mut out.runs);
         out.parent.extend(first as u32..out.runs.len() as u32);
         if dy > 0 {
             let above_row = band.get((dy - 1) * width..dy * width).unwrap_or(&[]);
