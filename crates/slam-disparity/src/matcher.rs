@@ -332,8 +332,9 @@ impl Band<'_> {
         out.resize(n, last);
     }
 
-    /// Adds row `y_add` (and removes row `y_sub`) to the column sums.
-    fn update_rows(&self, s: &mut BandScratch, y_add: usize, y_sub: Option<usize>) {
+    /// Adds row `y_add` (and removes row `y_sub`) to the column sums; with `search`, then runs the
+    /// winner search of the row into `s.wta` (in the same pass over the columns where the kernels can).
+    fn update_rows(&self, s: &mut BandScratch, y_add: usize, y_sub: Option<usize>, search: bool) {
         let g = &self.geo;
         let c0 = g.x_lo - g.radius;
         let n = g.n_cols();
@@ -348,8 +349,6 @@ impl Band<'_> {
             }
             None => None,
         };
-        let max_diff = self.params.prefilter.max_pixel_difference();
-        kernel::update_colsums(self.path, &mut s.colsum, g.shape.dp, l_add, &r_add, sub, max_diff);
         if let Some(tex) = self.texture {
             let row = |y: usize| tex.get(y * g.width + c0..y * g.width + c0 + n).unwrap_or(&[]);
             for (c, &v) in s.tex_colsum.iter_mut().zip(row(y_add)) {
@@ -361,8 +360,32 @@ impl Band<'_> {
                 }
             }
         }
+        let max_pixel_difference = self.params.prefilter.max_pixel_difference();
+        match (sub, search) {
+            (Some(sub), true) => {
+                self.row_eval(s);
+                let change = kernel::RowChange { add: (l_add, &r_add), sub, max_pixel_difference };
+                let (path, shape) = (self.path, g.shape);
+                let (wta, sums, sums16) = (&mut s.wta, &mut s.sums, &mut s.sums16);
+                kernel::update_and_row_wta(path, shape, &mut s.colsum, change, g.max_cost, sums, sums16, wta, &s.eval);
+            }
+            _ => {
+                kernel::update_colsums(self.path, &mut s.colsum, g.shape.dp, l_add, &r_add, sub, max_pixel_difference);
+                if search {
+                    self.search_row(s);
+                }
+            }
+        }
         s.r_add = r_add;
         s.r_sub = r_sub;
+    }
+
+    /// The winner search of the current column sums into `s.wta`.
+    fn search_row(&self, s: &mut BandScratch) {
+        let g = &self.geo;
+        self.row_eval(s);
+        let (wta, sums, sums16) = (&mut s.wta, &mut s.sums, &mut s.sums16);
+        kernel::row_wta(self.path, g.shape, &s.colsum, g.max_cost, sums, sums16, wta, &s.eval);
     }
 
     fn process(
@@ -390,19 +413,20 @@ impl Band<'_> {
         s.wta.reset(g.x_hi - g.x_lo);
         s.right_key.resize(w, u64::MAX);
         for yy in ys - r..=ys + r {
-            self.update_rows(s, yy, None);
+            self.update_rows(s, yy, None, false);
         }
         let step = self.params.output_step.max(1) as usize;
         for y in ys..ye {
+            let search = y.is_multiple_of(step);
             if y > ys {
-                self.update_rows(s, y + r, Some(y - r - 1));
+                self.update_rows(s, y + r, Some(y - r - 1), search);
+            } else if search {
+                self.search_row(s);
             }
-            if !y.is_multiple_of(step) {
+            if !search {
                 continue;
             }
-            self.row_eval(s);
-            let mut wta = std::mem::take(&mut s.wta);
-            kernel::row_wta(self.path, g.shape, &s.colsum, g.max_cost, &mut s.sums, &mut s.sums16, &mut wta, &s.eval);
+            let wta = std::mem::take(&mut s.wta);
             let o = (y - y0) * w;
             if let (Some(d_row), Some(c_row), Some(r_row)) =
                 (disp.get_mut(o..o + w), cost.get_mut(o..o + w), rdisp.get_mut(o..o + w))

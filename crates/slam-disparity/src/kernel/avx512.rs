@@ -5,8 +5,8 @@
 use std::arch::x86_64::*;
 
 use super::x86::{
-    ByteDeltas, InMemory, Lanes16, WindowSums, first_lane, split_scratch, update_columns, update_columns_small,
-    winner_search,
+    ByteDeltas, ColumnFeed, InMemory, Lanes16, StoredColumns, UpdatedColumns, WindowSums, first_lane, split_scratch,
+    update_columns, update_columns_small, winner_search,
 };
 use super::{RowShape, WtaRow};
 
@@ -42,21 +42,57 @@ pub unsafe fn update_colsums_small_avx512(colsum: &mut [u16], dp: usize, add: (&
 /// `3 dp` lanes, `dp` is a multiple of 32 and `1 <= d_count <= dp`; every cost fits `u16` below 0xFFFF.
 #[target_feature(enable = "avx512f,avx512bw")]
 pub unsafe fn row_wta_avx512(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut WtaRow, eval: &[bool]) {
+    let feed = StoredColumns { sums: colsum.as_ptr(), dp: shape.dp };
+    // SAFETY: the caller's contract; the stored columns are the colsum's.
+    unsafe { row_wta_avx512_fed(shape, feed, sums, out, eval) }
+}
+
+/// [`row_wta_avx512`] that first moves every column sum down one row: row `add` (left, padded
+/// right) enters and row `sub` leaves, as [`update_colsums_small_avx512`] would, in the same pass.
+///
+/// # Safety
+/// As [`row_wta_avx512`] and [`update_colsums_small_avx512`] for the `out.len() + 2 radius` columns of `colsum`.
+#[target_feature(enable = "avx512f,avx512bw")]
+pub unsafe fn row_update_wta_avx512(
+    shape: RowShape,
+    colsum: &mut [u16],
+    change: super::RowChange<'_>,
+    sums: &mut [u16],
+    out: &mut WtaRow,
+    eval: &[bool],
+) {
+    let feed = UpdatedColumns { sums: colsum.as_mut_ptr(), dp: shape.dp, add: change.add, sub: change.sub };
+    // SAFETY: the caller's contract.
+    unsafe { row_wta_avx512_fed(shape, feed, sums, out, eval) }
+}
+
+/// [`row_wta_avx512`] on any column feed.
+///
+/// # Safety
+/// As [`winner_search`] for the feed.
+#[target_feature(enable = "avx512f,avx512bw")]
+unsafe fn row_wta_avx512_fed(
+    shape: RowShape,
+    feed: impl ColumnFeed<__m512i>,
+    sums: &mut [u16],
+    out: &mut WtaRow,
+    eval: &[bool],
+) {
     // Up to 256 disparities the window sums are a fixed array kept in registers; beyond, `sums`.
     let zero = _mm512_setzero_si512();
     let Some((lanes, near)) = split_scratch(shape, sums) else { return };
     // SAFETY: the caller's contract is passed on unchanged.
     unsafe {
         match shape.dp / WIDE {
-            1 => row_wta_avx512_with(shape, colsum, [zero; 1], near, out, eval),
-            2 => row_wta_avx512_with(shape, colsum, [zero; 2], near, out, eval),
-            3 => row_wta_avx512_with(shape, colsum, [zero; 3], near, out, eval),
-            4 => row_wta_avx512_with(shape, colsum, [zero; 4], near, out, eval),
-            5 => row_wta_avx512_with(shape, colsum, [zero; 5], near, out, eval),
-            6 => row_wta_avx512_with(shape, colsum, [zero; 6], near, out, eval),
-            7 => row_wta_avx512_with(shape, colsum, [zero; 7], near, out, eval),
-            8 => row_wta_avx512_with(shape, colsum, [zero; 8], near, out, eval),
-            _ => row_wta_avx512_with(shape, colsum, InMemory(lanes), near, out, eval),
+            1 => row_wta_avx512_with(shape, feed, [zero; 1], near, out, eval),
+            2 => row_wta_avx512_with(shape, feed, [zero; 2], near, out, eval),
+            3 => row_wta_avx512_with(shape, feed, [zero; 3], near, out, eval),
+            4 => row_wta_avx512_with(shape, feed, [zero; 4], near, out, eval),
+            5 => row_wta_avx512_with(shape, feed, [zero; 5], near, out, eval),
+            6 => row_wta_avx512_with(shape, feed, [zero; 6], near, out, eval),
+            7 => row_wta_avx512_with(shape, feed, [zero; 7], near, out, eval),
+            8 => row_wta_avx512_with(shape, feed, [zero; 8], near, out, eval),
+            _ => row_wta_avx512_with(shape, feed, InMemory(lanes), near, out, eval),
         }
     }
 }
@@ -162,12 +198,12 @@ impl ByteDeltas for __m512i {
 #[target_feature(enable = "avx512f,avx512bw")]
 unsafe fn row_wta_avx512_with(
     shape: RowShape,
-    colsum: &[u16],
+    feed: impl ColumnFeed<__m512i>,
     acc: impl WindowSums<__m512i>,
     near: &[u16],
     out: &mut WtaRow,
     eval: &[bool],
 ) {
     // SAFETY: the caller's contract, on a function compiled for AVX-512 BW.
-    unsafe { winner_search(shape, colsum, acc, near, out, eval) }
+    unsafe { winner_search(shape, feed, acc, near, out, eval) }
 }

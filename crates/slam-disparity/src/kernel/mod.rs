@@ -247,6 +247,9 @@ pub fn update_colsums(
     sub: Option<(&[u8], &[u8])>,
     max_pixel_difference: u32,
 ) {
+    // Only the x86 kernels have a byte path.
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = max_pixel_difference;
     let n = l_add.len();
     let shapes_ok = dp.is_multiple_of(LANES)
         && colsum.len() >= n * dp
@@ -355,6 +358,70 @@ pub fn row_wta(
         }
         _ => scalar::row_wta(shape, colsum, sums, out, eval),
     }
+}
+
+/// Rows of one column-sum update: the left row and the padded right row entering the window,
+/// and the two leaving it (see [`update_colsums`]).
+#[derive(Debug, Clone, Copy)]
+pub struct RowChange<'a> {
+    /// Left and padded right row added.
+    pub add: (&'a [u8], &'a [u8]),
+    /// Left and padded right row removed.
+    pub sub: (&'a [u8], &'a [u8]),
+    /// Bound of every `|l - r|` of the four rows.
+    pub max_pixel_difference: u32,
+}
+
+/// [`update_colsums`] with `change`, then [`row_wta`] on the new sums; the AVX2 and AVX-512 paths
+/// do both in one pass over the columns when the differences are at most 127 (same results).
+#[allow(clippy::too_many_arguments)]
+pub fn update_and_row_wta(
+    path: SimdPath,
+    shape: RowShape,
+    colsum: &mut [u16],
+    change: RowChange<'_>,
+    max_cost: u32,
+    sums: &mut Vec<u32>,
+    sums16: &mut Vec<u16>,
+    out: &mut WtaRow,
+    eval: &[bool],
+) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let n = out.len() + 2 * shape.radius;
+        let rows_ok = |(l, r): (&[u8], &[u8])| l.len() >= n && r.len() + 1 >= n + shape.dp;
+        let fused = change.max_pixel_difference <= 127
+            && max_cost <= U16_MAX_COST
+            && !out.is_empty()
+            && shape.dp.is_multiple_of(LANES)
+            && shape.d_count >= 1
+            && shape.d_count <= shape.dp
+            && colsum.len() >= n * shape.dp
+            && rows_ok(change.add)
+            && rows_ok(change.sub);
+        if fused {
+            sums16.clear();
+            sums16.resize(3 * shape.dp, 0);
+            match path {
+                SimdPath::Avx512 if path.is_available() && shape.dp.is_multiple_of(avx512::WIDE) => {
+                    // SAFETY: AVX-512 BW is available, dp is a multiple of 32, every length was
+                    // checked above, sums16 has 3 dp lanes and the differences are bounded by 127.
+                    unsafe { avx512::row_update_wta_avx512(shape, colsum, change, sums16, out, eval) };
+                    return;
+                }
+                SimdPath::Avx2 | SimdPath::Avx512 if SimdPath::Avx2.is_available() => {
+                    // SAFETY: AVX2 is available, every length was checked above, sums16 has 3 dp
+                    // lanes and the differences are bounded by 127.
+                    unsafe { x86::row_update_wta_avx2(shape, colsum, change, sums16, out, eval) };
+                    return;
+                }
+                _ => {}
+            }
+        }
+    }
+    let (l_add, r_add) = change.add;
+    update_colsums(path, colsum, shape.dp, l_add, r_add, Some(change.sub), change.max_pixel_difference);
+    row_wta(path, shape, colsum, max_cost, sums, sums16, out, eval);
 }
 
 /// Whether output `i` is evaluated under `eval` (see [`row_wta`]).

@@ -320,6 +320,42 @@ impl<V: Copy> WindowSums<V> for InMemory<'_> {
 /// `dp` is a multiple of 16 and `1 <= d_count <= dp`; every cost fits `u16` below 0xFFFF.
 #[target_feature(enable = "avx2")]
 pub unsafe fn row_wta_avx2(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut WtaRow, eval: &[bool]) {
+    let feed = StoredColumns { sums: colsum.as_ptr(), dp: shape.dp };
+    // SAFETY: the caller's contract; the stored columns are the colsum's.
+    unsafe { row_wta_avx2_fed(shape, feed, sums, out, eval) }
+}
+
+/// [`row_wta_avx2`] that first moves every column sum down one row: row `add` (left, padded
+/// right) enters and row `sub` leaves, as [`update_colsums_small_avx2`] would, in the same pass.
+///
+/// # Safety
+/// As [`row_wta_avx2`] and [`update_colsums_small_avx2`] for the `out.len() + 2 radius` columns of `colsum`.
+#[target_feature(enable = "avx2")]
+pub unsafe fn row_update_wta_avx2(
+    shape: RowShape,
+    colsum: &mut [u16],
+    change: super::RowChange<'_>,
+    sums: &mut [u16],
+    out: &mut WtaRow,
+    eval: &[bool],
+) {
+    let feed = UpdatedColumns { sums: colsum.as_mut_ptr(), dp: shape.dp, add: change.add, sub: change.sub };
+    // SAFETY: the caller's contract.
+    unsafe { row_wta_avx2_fed(shape, feed, sums, out, eval) }
+}
+
+/// [`row_wta_avx2`] on any column feed.
+///
+/// # Safety
+/// As [`winner_search`] for the feed.
+#[target_feature(enable = "avx2")]
+unsafe fn row_wta_avx2_fed(
+    shape: RowShape,
+    feed: impl ColumnFeed<__m256i>,
+    sums: &mut [u16],
+    out: &mut WtaRow,
+    eval: &[bool],
+) {
     // Up to 256 disparities the window sums are a fixed array the compiler keeps in registers
     // (spilling some beyond 8 groups, which still beats reloading them all); beyond, `sums`.
     let zero = _mm256_setzero_si256();
@@ -327,23 +363,23 @@ pub unsafe fn row_wta_avx2(shape: RowShape, colsum: &[u16], sums: &mut [u16], ou
     // SAFETY: the caller's contract is passed on unchanged.
     unsafe {
         match shape.dp / LANES {
-            1 => row_wta_avx2_with(shape, colsum, [zero; 1], near, out, eval),
-            2 => row_wta_avx2_with(shape, colsum, [zero; 2], near, out, eval),
-            3 => row_wta_avx2_with(shape, colsum, [zero; 3], near, out, eval),
-            4 => row_wta_avx2_with(shape, colsum, [zero; 4], near, out, eval),
-            5 => row_wta_avx2_with(shape, colsum, [zero; 5], near, out, eval),
-            6 => row_wta_avx2_with(shape, colsum, [zero; 6], near, out, eval),
-            7 => row_wta_avx2_with(shape, colsum, [zero; 7], near, out, eval),
-            8 => row_wta_avx2_with(shape, colsum, [zero; 8], near, out, eval),
-            9 => row_wta_avx2_with(shape, colsum, [zero; 9], near, out, eval),
-            10 => row_wta_avx2_with(shape, colsum, [zero; 10], near, out, eval),
-            11 => row_wta_avx2_with(shape, colsum, [zero; 11], near, out, eval),
-            12 => row_wta_avx2_with(shape, colsum, [zero; 12], near, out, eval),
-            13 => row_wta_avx2_with(shape, colsum, [zero; 13], near, out, eval),
-            14 => row_wta_avx2_with(shape, colsum, [zero; 14], near, out, eval),
-            15 => row_wta_avx2_with(shape, colsum, [zero; 15], near, out, eval),
-            16 => row_wta_avx2_with(shape, colsum, [zero; 16], near, out, eval),
-            _ => row_wta_avx2_with(shape, colsum, InMemory(lanes), near, out, eval),
+            1 => row_wta_avx2_with(shape, feed, [zero; 1], near, out, eval),
+            2 => row_wta_avx2_with(shape, feed, [zero; 2], near, out, eval),
+            3 => row_wta_avx2_with(shape, feed, [zero; 3], near, out, eval),
+            4 => row_wta_avx2_with(shape, feed, [zero; 4], near, out, eval),
+            5 => row_wta_avx2_with(shape, feed, [zero; 5], near, out, eval),
+            6 => row_wta_avx2_with(shape, feed, [zero; 6], near, out, eval),
+            7 => row_wta_avx2_with(shape, feed, [zero; 7], near, out, eval),
+            8 => row_wta_avx2_with(shape, feed, [zero; 8], near, out, eval),
+            9 => row_wta_avx2_with(shape, feed, [zero; 9], near, out, eval),
+            10 => row_wta_avx2_with(shape, feed, [zero; 10], near, out, eval),
+            11 => row_wta_avx2_with(shape, feed, [zero; 11], near, out, eval),
+            12 => row_wta_avx2_with(shape, feed, [zero; 12], near, out, eval),
+            13 => row_wta_avx2_with(shape, feed, [zero; 13], near, out, eval),
+            14 => row_wta_avx2_with(shape, feed, [zero; 14], near, out, eval),
+            15 => row_wta_avx2_with(shape, feed, [zero; 15], near, out, eval),
+            16 => row_wta_avx2_with(shape, feed, [zero; 16], near, out, eval),
+            _ => row_wta_avx2_with(shape, feed, InMemory(lanes), near, out, eval),
         }
     }
 }
@@ -477,14 +513,132 @@ impl Lanes16 for __m256i {
 #[target_feature(enable = "avx2")]
 unsafe fn row_wta_avx2_with(
     shape: RowShape,
-    colsum: &[u16],
+    feed: impl ColumnFeed<__m256i>,
     acc: impl WindowSums<__m256i>,
     near: &[u16],
     out: &mut WtaRow,
     eval: &[bool],
 ) {
     // SAFETY: the caller's contract, on a function compiled for AVX2.
-    unsafe { winner_search(shape, colsum, acc, near, out, eval) }
+    unsafe { winner_search(shape, feed, acc, near, out, eval) }
+}
+
+/// Where the winner search gets its column sums: [`StoredColumns`] reads them as they are,
+/// [`UpdatedColumns`] first moves each column down one row (the row update fused into the
+/// search, so that every column is loaded and stored once per row, where the separate update
+/// pass sent the whole row of sums through the cache twice).
+pub(super) trait ColumnFeed<V: Lanes16> {
+    /// Adds column `c` to the window sums.
+    ///
+    /// # Safety
+    /// The instruction set of `V` is available; `c` is below the feed's column count.
+    unsafe fn add(&mut self, c: usize, acc: &mut impl WindowSums<V>);
+    /// Adds column `enter` and removes column `leave` (already fed) from the window sums.
+    ///
+    /// # Safety
+    /// As [`ColumnFeed::add`], for both columns.
+    unsafe fn slide(&mut self, enter: usize, leave: usize, acc: &mut impl WindowSums<V>);
+}
+
+/// Column sums read as they are: `dp` lanes per column.
+pub(super) struct StoredColumns {
+    pub(super) sums: *const u16,
+    pub(super) dp: usize,
+}
+
+impl<V: Lanes16> ColumnFeed<V> for StoredColumns {
+    #[inline(always)]
+    unsafe fn add(&mut self, c: usize, acc: &mut impl WindowSums<V>) {
+        // SAFETY: column c lies inside the sums (caller contract).
+        unsafe {
+            let col = self.sums.add(c * self.dp);
+            for g in 0..acc.count() {
+                acc.set(g, V::add(acc.get(g), V::load(col.add(g * V::LANES))));
+            }
+        }
+    }
+    #[inline(always)]
+    unsafe fn slide(&mut self, enter: usize, leave: usize, acc: &mut impl WindowSums<V>) {
+        // SAFETY: both columns lie inside the sums (caller contract).
+        unsafe {
+            let (e, l) = (self.sums.add(enter * self.dp), self.sums.add(leave * self.dp));
+            for g in 0..acc.count() {
+                let (ev, lv) = (V::load(e.add(g * V::LANES)), V::load(l.add(g * V::LANES)));
+                acc.set(g, V::sub(V::add(acc.get(g), ev), lv));
+            }
+        }
+    }
+}
+
+/// Column sums moved down one row as they are fed: row `add` enters and row `sub` leaves,
+/// their differences taken as bytes as in [`update_columns_small`] (so every `|l - r|` of the
+/// four rows is at most 127).
+pub(super) struct UpdatedColumns<'a> {
+    pub(super) sums: *mut u16,
+    pub(super) dp: usize,
+    /// Left and padded right row entering the window.
+    pub(super) add: (&'a [u8], &'a [u8]),
+    /// Left and padded right row leaving it.
+    pub(super) sub: (&'a [u8], &'a [u8]),
+}
+
+impl UpdatedColumns<'_> {
+    /// Moves the `groups` vectors of column `c` down one row and passes each new vector to
+    /// `fed(g, v)` (a loop over the window sums' own group count, which the compiler unrolls
+    /// for the register-held sums).
+    ///
+    /// # Safety
+    /// As [`ColumnFeed::add`], with `groups * V::LANES == dp`; the rows hold `c + 1` left and
+    /// `c + dp` right bytes.
+    #[inline(always)]
+    unsafe fn update<V: ByteDeltas>(&mut self, c: usize, groups: usize, mut fed: impl FnMut(usize, V)) {
+        let l = V::LANES;
+        // SAFETY: the caller's contract.
+        unsafe {
+            let (la, ls) = (*self.add.0.get_unchecked(c), *self.sub.0.get_unchecked(c));
+            let (ra, rs) = (self.add.1.as_ptr().add(c), self.sub.1.as_ptr().add(c));
+            let col = self.sums.add(c * self.dp);
+            let (lav, lsv) = (V::splat_bytes(la), V::splat_bytes(ls));
+            for pair in 0..groups / 2 {
+                let g = 2 * pair * l;
+                let delta = V::sub_bytes(
+                    V::absdiff_bytes(V::load_bytes(ra.add(g)), lav),
+                    V::absdiff_bytes(V::load_bytes(rs.add(g)), lsv),
+                );
+                let (lo, hi) = V::widen_signed(delta);
+                let (lo, hi) = (V::add(V::load(col.add(g)), lo), V::add(V::load(col.add(g + l)), hi));
+                V::store(col.add(g), lo);
+                V::store(col.add(g + l), hi);
+                fed(2 * pair, lo);
+                fed(2 * pair + 1, hi);
+            }
+            if groups % 2 == 1 {
+                let g = (groups - 1) * l;
+                let (a, s) = (V::absdiff_widened(ra.add(g), la), V::absdiff_widened(rs.add(g), ls));
+                let v = V::sub(V::add(V::load(col.add(g)), a), s);
+                V::store(col.add(g), v);
+                fed(groups - 1, v);
+            }
+        }
+    }
+}
+
+impl<V: ByteDeltas> ColumnFeed<V> for UpdatedColumns<'_> {
+    #[inline(always)]
+    unsafe fn add(&mut self, c: usize, acc: &mut impl WindowSums<V>) {
+        // SAFETY: the caller's contract.
+        unsafe { self.update::<V>(c, acc.count(), |g, v| acc.set(g, V::add(acc.get(g), v))) }
+    }
+    #[inline(always)]
+    unsafe fn slide(&mut self, enter: usize, leave: usize, acc: &mut impl WindowSums<V>) {
+        // SAFETY: the caller's contract; the leaving column was updated when it entered.
+        unsafe {
+            let left = self.sums.add(leave * self.dp) as *const u16;
+            self.update::<V>(enter, acc.count(), |g, v| {
+                acc.set(g, V::sub(V::add(acc.get(g), v), V::load(left.add(g * V::LANES))));
+            });
+        }
+    }
 }
 
 /// The sliding-window winner search on vectors of `V::LANES` u16 lanes (AVX2, AVX-512): window
@@ -493,12 +647,12 @@ unsafe fn row_wta_avx2_with(
 ///
 /// # Safety
 /// The instruction set of `V` must be available and this must be inlined into a function
-/// compiled for it; `colsum` holds `(out.len() + 2 radius) * dp` lanes, `acc.count() == dp /
+/// compiled for it; `feed` has `out.len() + 2 radius` columns of `dp` lanes, `acc.count() == dp /
 /// V::LANES`, `near.len() == 2 dp`, `d_count > dp - V::LANES`; every cost fits u16 below 0xFFFF.
 #[inline(always)]
 pub(super) unsafe fn winner_search<V: Lanes16>(
     shape: RowShape,
-    colsum: &[u16],
+    mut feed: impl ColumnFeed<V>,
     mut acc: impl WindowSums<V>,
     near: &[u16],
     out: &mut WtaRow,
@@ -506,7 +660,6 @@ pub(super) unsafe fn winner_search<V: Lanes16>(
 ) {
     let (dp, w, lanes) = (shape.dp, 2 * shape.radius + 1, V::LANES);
     let groups = acc.count();
-    let cs = colsum.as_ptr();
     // Lane mask of the last vector: 0xFFFF in lanes >= d_count so padding never wins.
     let mut pad = [0u16; 32];
     for (j, v) in pad.iter_mut().enumerate().take(lanes) {
@@ -522,18 +675,11 @@ pub(super) unsafe fn winner_search<V: Lanes16>(
             acc.set(g, V::splat(0));
         }
         for c in 0..w {
-            for g in 0..groups {
-                acc.set(g, V::add(acc.get(g), V::load(cs.add(c * dp + g * lanes))));
-            }
+            feed.add(c, &mut acc);
         }
         for i in 0..out.len() {
             if i > 0 {
-                let enter = cs.add((i + w - 1) * dp);
-                let leave = cs.add((i - 1) * dp);
-                for g in 0..groups {
-                    let (e, l) = (V::load(enter.add(g * lanes)), V::load(leave.add(g * lanes)));
-                    acc.set(g, V::sub(V::add(acc.get(g), e), l));
-                }
+                feed.slide(i + w - 1, i - 1, &mut acc);
             }
             if !super::evaluates(eval, i) {
                 out.set(i, WtaResult::SKIPPED);
