@@ -47,11 +47,12 @@ pub unsafe fn row_wta_avx512(shape: RowShape, colsum: &[u16], sums: &mut [u16], 
     unsafe { row_wta_avx512_fed(shape, feed, sums, out, eval) }
 }
 
-/// [`row_wta_avx512`] that first moves every column sum down one row: row `add` (left, padded
-/// right) enters and row `sub` leaves, as [`update_colsums_small_avx512`] would, in the same pass.
+/// [`row_wta_avx512`] that first moves every column sum down one row: `change.add` (left, padded
+/// right) enters and `change.sub` leaves, as [`update_colsums_avx512`] would, in the same pass.
 ///
 /// # Safety
-/// As [`row_wta_avx512`] and [`update_colsums_small_avx512`] for the `out.len() + 2 radius` columns of `colsum`.
+/// As [`row_wta_avx512`] and [`update_colsums_avx512`] for the `out.len() + 2 radius` columns of `colsum`;
+/// every `|l - r|` of the four rows is at most `change.max_pixel_difference`.
 #[target_feature(enable = "avx512f,avx512bw")]
 pub unsafe fn row_update_wta_avx512(
     shape: RowShape,
@@ -61,9 +62,15 @@ pub unsafe fn row_update_wta_avx512(
     out: &mut WtaRow,
     eval: &[bool],
 ) {
-    let feed = UpdatedColumns { sums: colsum.as_mut_ptr(), dp: shape.dp, add: change.add, sub: change.sub };
-    // SAFETY: the caller's contract.
-    unsafe { row_wta_avx512_fed(shape, feed, sums, out, eval) }
+    let (sums_ptr, dp, add, sub) = (colsum.as_mut_ptr(), shape.dp, change.add, change.sub);
+    // SAFETY: the caller's contract; byte deltas only where the differences fit them.
+    unsafe {
+        if change.max_pixel_difference <= 127 {
+            row_wta_avx512_fed(shape, UpdatedColumns::<true> { sums: sums_ptr, dp, add, sub }, sums, out, eval)
+        } else {
+            row_wta_avx512_fed(shape, UpdatedColumns::<false> { sums: sums_ptr, dp, add, sub }, sums, out, eval)
+        }
+    }
 }
 
 /// [`row_wta_avx512`] on any column feed.

@@ -373,7 +373,7 @@ pub struct RowChange<'a> {
 }
 
 /// [`update_colsums`] with `change`, then [`row_wta`] on the new sums; the AVX2 and AVX-512 paths
-/// do both in one pass over the columns when the differences are at most 127 (same results).
+/// do both in one pass over the columns (same results).
 #[allow(clippy::too_many_arguments)]
 pub fn update_and_row_wta(
     path: SimdPath,
@@ -390,8 +390,7 @@ pub fn update_and_row_wta(
     {
         let n = out.len() + 2 * shape.radius;
         let rows_ok = |(l, r): (&[u8], &[u8])| l.len() >= n && r.len() + 1 >= n + shape.dp;
-        let fused = change.max_pixel_difference <= 127
-            && max_cost <= U16_MAX_COST
+        let fused = max_cost <= U16_MAX_COST
             && !out.is_empty()
             && shape.dp.is_multiple_of(LANES)
             && shape.d_count >= 1
@@ -405,13 +404,14 @@ pub fn update_and_row_wta(
             match path {
                 SimdPath::Avx512 if path.is_available() && shape.dp.is_multiple_of(avx512::WIDE) => {
                     // SAFETY: AVX-512 BW is available, dp is a multiple of 32, every length was
-                    // checked above, sums16 has 3 dp lanes and the differences are bounded by 127.
+                    // checked above, sums16 has 3 dp lanes and the differences are bounded by
+                    // `change.max_pixel_difference`.
                     unsafe { avx512::row_update_wta_avx512(shape, colsum, change, sums16, out, eval) };
                     return;
                 }
                 SimdPath::Avx2 | SimdPath::Avx512 if SimdPath::Avx2.is_available() => {
                     // SAFETY: AVX2 is available, every length was checked above, sums16 has 3 dp
-                    // lanes and the differences are bounded by 127.
+                    // lanes and the differences are bounded by `change.max_pixel_difference`.
                     unsafe { x86::row_update_wta_avx2(shape, colsum, change, sums16, out, eval) };
                     return;
                 }

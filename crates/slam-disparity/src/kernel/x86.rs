@@ -325,11 +325,12 @@ pub unsafe fn row_wta_avx2(shape: RowShape, colsum: &[u16], sums: &mut [u16], ou
     unsafe { row_wta_avx2_fed(shape, feed, sums, out, eval) }
 }
 
-/// [`row_wta_avx2`] that first moves every column sum down one row: row `add` (left, padded
-/// right) enters and row `sub` leaves, as [`update_colsums_small_avx2`] would, in the same pass.
+/// [`row_wta_avx2`] that first moves every column sum down one row: `change.add` (left, padded
+/// right) enters and `change.sub` leaves, as [`update_colsums_avx2`] would, in the same pass.
 ///
 /// # Safety
-/// As [`row_wta_avx2`] and [`update_colsums_small_avx2`] for the `out.len() + 2 radius` columns of `colsum`.
+/// As [`row_wta_avx2`] and [`update_colsums_avx2`] for the `out.len() + 2 radius` columns of `colsum`;
+/// every `|l - r|` of the four rows is at most `change.max_pixel_difference`.
 #[target_feature(enable = "avx2")]
 pub unsafe fn row_update_wta_avx2(
     shape: RowShape,
@@ -339,9 +340,15 @@ pub unsafe fn row_update_wta_avx2(
     out: &mut WtaRow,
     eval: &[bool],
 ) {
-    let feed = UpdatedColumns { sums: colsum.as_mut_ptr(), dp: shape.dp, add: change.add, sub: change.sub };
-    // SAFETY: the caller's contract.
-    unsafe { row_wta_avx2_fed(shape, feed, sums, out, eval) }
+    let (sums_ptr, dp, add, sub) = (colsum.as_mut_ptr(), shape.dp, change.add, change.sub);
+    // SAFETY: the caller's contract; byte deltas only where the differences fit them.
+    unsafe {
+        if change.max_pixel_difference <= 127 {
+            row_wta_avx2_fed(shape, UpdatedColumns::<true> { sums: sums_ptr, dp, add, sub }, sums, out, eval)
+        } else {
+            row_wta_avx2_fed(shape, UpdatedColumns::<false> { sums: sums_ptr, dp, add, sub }, sums, out, eval)
+        }
+    }
 }
 
 /// [`row_wta_avx2`] on any column feed.
@@ -570,10 +577,10 @@ impl<V: Lanes16> ColumnFeed<V> for StoredColumns {
     }
 }
 
-/// Column sums moved down one row as they are fed: row `add` enters and row `sub` leaves,
-/// their differences taken as bytes as in [`update_columns_small`] (so every `|l - r|` of the
-/// four rows is at most 127).
-pub(super) struct UpdatedColumns<'a> {
+/// Column sums moved down one row as they are fed: row `add` enters and row `sub` leaves.
+/// With `BYTE_DELTAS` their differences are taken as bytes as in [`update_columns_small`] (every
+/// `|l - r|` of the four rows must then be at most 127), otherwise widened as in [`update_columns`].
+pub(super) struct UpdatedColumns<'a, const BYTE_DELTAS: bool> {
     pub(super) sums: *mut u16,
     pub(super) dp: usize,
     /// Left and padded right row entering the window.
@@ -582,7 +589,7 @@ pub(super) struct UpdatedColumns<'a> {
     pub(super) sub: (&'a [u8], &'a [u8]),
 }
 
-impl UpdatedColumns<'_> {
+impl<const BYTE_DELTAS: bool> UpdatedColumns<'_, BYTE_DELTAS> {
     /// Moves the `groups` vectors of column `c` down one row and passes each new vector to
     /// `fed(g, v)` (a loop over the window sums' own group count, which the compiler unrolls
     /// for the register-held sums).
@@ -598,6 +605,16 @@ impl UpdatedColumns<'_> {
             let (la, ls) = (*self.add.0.get_unchecked(c), *self.sub.0.get_unchecked(c));
             let (ra, rs) = (self.add.1.as_ptr().add(c), self.sub.1.as_ptr().add(c));
             let col = self.sums.add(c * self.dp);
+            if !BYTE_DELTAS {
+                for g in 0..groups {
+                    let o = g * l;
+                    let (a, s) = (V::absdiff_widened(ra.add(o), la), V::absdiff_widened(rs.add(o), ls));
+                    let v = V::sub(V::add(V::load(col.add(o)), a), s);
+                    V::store(col.add(o), v);
+                    fed(g, v);
+                }
+                return;
+            }
             let (lav, lsv) = (V::splat_bytes(la), V::splat_bytes(ls));
             for pair in 0..groups / 2 {
                 let g = 2 * pair * l;
@@ -623,7 +640,7 @@ impl UpdatedColumns<'_> {
     }
 }
 
-impl<V: ByteDeltas> ColumnFeed<V> for UpdatedColumns<'_> {
+impl<V: ByteDeltas, const BYTE_DELTAS: bool> ColumnFeed<V> for UpdatedColumns<'_, BYTE_DELTAS> {
     #[inline(always)]
     unsafe fn add(&mut self, c: usize, acc: &mut impl WindowSums<V>) {
         // SAFETY: the caller's contract.
