@@ -488,7 +488,9 @@ impl Band<'_> {
                 *first = tex_sum >= threshold;
                 let entering = cols.get(m..).unwrap_or(&[]);
                 for ((e, &add), &sub) in rest.iter_mut().zip(entering).zip(cols) {
-                    tex_sum = tex_sum + add - sub;
+                    // The column difference first: one addition on the running sum's chain
+                    // (wrapping, as the difference may be negative; the sum itself never is).
+                    tex_sum = tex_sum.wrapping_add(add.wrapping_sub(sub));
                     *e = tex_sum >= threshold;
                 }
             }
@@ -590,11 +592,17 @@ fn finish_winners(job: FinishRow<'_>) {
     // differ in disparity by exactly j - i.
     valid.clear();
     match p.lr_check_px {
-        Some(tolerance) => valid.extend(winners().map(|(i, (&k, &unique))| {
-            let key = right_key.get(right_base + i + usize::from(k)).copied().unwrap_or(u64::MAX);
-            let close = (i as i32 - key as u32 as i32).abs() as f32 <= tolerance;
-            unique & (key != u64::MAX) & close
-        })),
+        Some(tolerance) => {
+            // Whole pixels apart: |j - i| <= tolerance is |j - i| <= floor(tolerance), in integers
+            // (never true for a negative or NaN tolerance).
+            let tolerance = if tolerance >= 0.0 { tolerance.min(1e9) as i32 } else { -1 };
+            valid.resize(wta.len(), false);
+            for (v, (i, (&k, &unique))) in valid.iter_mut().zip(winners()) {
+                let key = right_key.get(right_base + i + usize::from(k)).copied().unwrap_or(u64::MAX);
+                let close = (i as i32 - key as u32 as i32).abs() <= tolerance;
+                *v = unique & (key != u64::MAX) & close;
+            }
+        }
         None => valid.extend_from_slice(&wta.unique),
     }
     // Then the refinement, selected rather than branched on validity. (Two loops: one loop
