@@ -451,6 +451,71 @@ pub(crate) fn finish_u16(shape: RowShape, costs: &[u16], k: usize) -> WtaResult 
 mod tests {
     use super::*;
 
+    /// Deterministic bytes in `0..=max`.
+    fn bytes(n: usize, max: u8, seed: u64) -> Vec<u8> {
+        let mut state = seed | 1;
+        (0..n)
+            .map(|_| {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state % (u64::from(max) + 1)) as u8
+            })
+            .collect()
+    }
+
+    #[test]
+    fn fused_update_and_search_equal_the_two_steps_on_every_path() {
+        // Raw (differences up to 255, widened) and prefiltered (up to 62, byte deltas); one,
+        // two, three and five 16-lane groups (odd and even pairs of the byte path).
+        for (max_value, radius) in [(255u8, 2usize), (62, 4)] {
+            for d_count in [9usize, 32, 48, 80] {
+                let shape = RowShape::new(d_count, radius, 15);
+                let outputs = 37;
+                let n = outputs + 2 * radius;
+                let rows: Vec<(Vec<u8>, Vec<u8>)> = (0..2 * radius + 2)
+                    .map(|y| (bytes(n, max_value, 7 + y as u64), bytes(n + shape.dp, max_value, 101 + y as u64)))
+                    .collect();
+                let max_cost = u32::from(max_value) * (2 * radius as u32 + 1).pow(2);
+                let mut start = vec![0u16; n * shape.dp];
+                for (l, r) in rows.iter().take(2 * radius + 1) {
+                    update_colsums(SimdPath::Scalar, &mut start, shape.dp, l, r, None, u32::from(max_value));
+                }
+                let (last, first) = (&rows[2 * radius + 1], &rows[0]);
+                let change = RowChange {
+                    add: (&last.0, &last.1),
+                    sub: (&first.0, &first.1),
+                    max_pixel_difference: u32::from(max_value),
+                };
+                let eval: Vec<bool> = (0..outputs).map(|i| i % 7 != 3).collect();
+                for path in SimdPath::available() {
+                    let (mut sums, mut sums16) = (Vec::new(), Vec::new());
+                    let mut two_steps = start.clone();
+                    let mut want = WtaRow::default();
+                    want.reset(outputs);
+                    update_colsums(path, &mut two_steps, shape.dp, change.add.0, change.add.1, Some(change.sub), 255);
+                    row_wta(path, shape, &two_steps, max_cost, &mut sums, &mut sums16, &mut want, &eval);
+                    let mut fused = start.clone();
+                    let mut got = WtaRow::default();
+                    got.reset(outputs);
+                    update_and_row_wta(
+                        path,
+                        shape,
+                        &mut fused,
+                        change,
+                        max_cost,
+                        &mut sums,
+                        &mut sums16,
+                        &mut got,
+                        &eval,
+                    );
+                    assert_eq!(fused, two_steps, "{path:?} sums, {d_count} disparities, values <= {max_value}");
+                    assert_eq!(got, want, "{path:?} winners, {d_count} disparities, values <= {max_value}");
+                }
+            }
+        }
+    }
+
     #[test]
     fn uniqueness_threshold_matches_its_definition() {
         // ratio 15: cost * 85 < best * 100.
