@@ -5,7 +5,7 @@
 use std::arch::x86_64::*;
 
 use super::x86::{
-    ByteDeltas, ColumnFeed, InMemory, Lanes16, StoredColumns, UpdatedColumns, WindowSums, first_lane, split_scratch,
+    ByteDeltas, ColumnFeed, InMemory, Lanes16, RowFeed, StoredColumns, WindowSums, first_lane, split_scratch,
     update_columns, update_columns_small, winner_search,
 };
 use super::{RowShape, WtaRow};
@@ -62,13 +62,11 @@ pub unsafe fn row_update_wta_avx512(
     out: &mut WtaRow,
     eval: &[bool],
 ) {
-    let (sums_ptr, dp, add, sub) = (colsum.as_mut_ptr(), shape.dp, change.add, change.sub);
-    // SAFETY: the caller's contract; byte deltas only where the differences fit them.
+    // SAFETY: the caller's contract.
     unsafe {
-        if change.max_pixel_difference <= 127 {
-            row_wta_avx512_fed(shape, UpdatedColumns::<true> { sums: sums_ptr, dp, add, sub }, sums, out, eval)
-        } else {
-            row_wta_avx512_fed(shape, UpdatedColumns::<false> { sums: sums_ptr, dp, add, sub }, sums, out, eval)
+        match RowFeed::new(colsum, shape.dp, change) {
+            RowFeed::Bytes(feed) => row_wta_avx512_fed(shape, feed, sums, out, eval),
+            RowFeed::Widened(feed) => row_wta_avx512_fed(shape, feed, sums, out, eval),
         }
     }
 }

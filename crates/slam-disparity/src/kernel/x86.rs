@@ -340,13 +340,11 @@ pub unsafe fn row_update_wta_avx2(
     out: &mut WtaRow,
     eval: &[bool],
 ) {
-    let (sums_ptr, dp, add, sub) = (colsum.as_mut_ptr(), shape.dp, change.add, change.sub);
-    // SAFETY: the caller's contract; byte deltas only where the differences fit them.
+    // SAFETY: the caller's contract.
     unsafe {
-        if change.max_pixel_difference <= 127 {
-            row_wta_avx2_fed(shape, UpdatedColumns::<true> { sums: sums_ptr, dp, add, sub }, sums, out, eval)
-        } else {
-            row_wta_avx2_fed(shape, UpdatedColumns::<false> { sums: sums_ptr, dp, add, sub }, sums, out, eval)
+        match RowFeed::new(colsum, shape.dp, change) {
+            RowFeed::Bytes(feed) => row_wta_avx2_fed(shape, feed, sums, out, eval),
+            RowFeed::Widened(feed) => row_wta_avx2_fed(shape, feed, sums, out, eval),
         }
     }
 }
@@ -587,6 +585,26 @@ pub(super) struct UpdatedColumns<'a, const BYTE_DELTAS: bool> {
     pub(super) add: (&'a [u8], &'a [u8]),
     /// Left and padded right row leaving it.
     pub(super) sub: (&'a [u8], &'a [u8]),
+}
+
+/// The updated-column feed of one row change: byte deltas where every difference fits them.
+pub(super) enum RowFeed<'a> {
+    /// Differences of at most 127: taken as bytes.
+    Bytes(UpdatedColumns<'a, true>),
+    /// Larger differences: widened per group.
+    Widened(UpdatedColumns<'a, false>),
+}
+
+impl<'a> RowFeed<'a> {
+    /// The feed that moves the `dp`-lane columns of `colsum` down by `change`.
+    pub(super) fn new(colsum: &mut [u16], dp: usize, change: super::RowChange<'a>) -> Self {
+        let (sums, add, sub) = (colsum.as_mut_ptr(), change.add, change.sub);
+        if change.max_pixel_difference <= 127 {
+            Self::Bytes(UpdatedColumns { sums, dp, add, sub })
+        } else {
+            Self::Widened(UpdatedColumns { sums, dp, add, sub })
+        }
+    }
 }
 
 impl<const BYTE_DELTAS: bool> UpdatedColumns<'_, BYTE_DELTAS> {
