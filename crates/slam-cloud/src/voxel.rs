@@ -202,26 +202,77 @@ pub(crate) fn voxel_ids(positions: &[Point3<f32>], voxel_m: f32) -> Result<(Vec<
     })
 }
 
+/// Points keyed per batch (a stack buffer): the keys of a batch are computed in one pass
+/// before its table lookups, a pass the AVX2 build vectorises.
+const KEY_BATCH: usize = 256;
+
+impl VoxelKeyer {
+    /// [`Self::key`] of every point into `keys` ([`EMPTY`] for non-finite points, never a key:
+    /// keys use 63 bits); whether every finite point lies inside the grid.
+    fn keys_into(&self, points: &[Point3<f32>], keys: &mut [u64]) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if self.origin.iter().all(|o| o.abs() < 1 << 30) && std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 is available (checked above).
+            return unsafe { self.keys_into_avx2(points, keys) };
+        }
+        let mut inside = true;
+        for (k, p) in keys.iter_mut().zip(points) {
+            let (key, in_grid) = self.key(p);
+            inside &= in_grid;
+            *k = key.unwrap_or(EMPTY);
+        }
+        inside
+    }
+
+    /// [`Self::keys_into`] on AVX2, for a grid origin within 2^30 voxels of zero: the floor is
+    /// one rounding instruction there and the conversion goes through `i32`, which is exact for
+    /// every point within 2^31 voxels; a point beyond saturates, lands outside the grid (the
+    /// origin being within 2^30) and is reported outside, as the scalar keys would.
+    ///
+    /// # Safety
+    /// AVX2 must be available.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn keys_into_avx2(&self, points: &[Point3<f32>], keys: &mut [u64]) -> bool {
+        let mut outside = false;
+        let axis = |v: f32, o: i64| -> (u64, bool) {
+            let i = i64::from((v * self.inv_voxel).floor() as i32) - o;
+            (i.clamp(0, MAX_VOXELS_PER_AXIS - 1) as u64, !(0..MAX_VOXELS_PER_AXIS).contains(&i))
+        };
+        for (k, p) in keys.iter_mut().zip(points) {
+            let finite = p.x.is_finite() & p.y.is_finite() & p.z.is_finite();
+            let ((x, out_x), (y, out_y), (z, out_z)) =
+                (axis(p.x, self.origin[0]), axis(p.y, self.origin[1]), axis(p.z, self.origin[2]));
+            outside |= finite & (out_x | out_y | out_z);
+            *k = if finite { x << 42 | y << 21 | z } else { EMPTY };
+        }
+        !outside
+    }
+}
+
 /// The voxel id of every point (see [`voxel_ids`]) through an empty `table`, or `None` when
 /// a point lies outside the keyer's grid.
 fn assign_ids(positions: &[Point3<f32>], keyer: &VoxelKeyer, table: &mut VoxelTable) -> Option<(Vec<u32>, usize)> {
     let mut next = 0u32;
     let (mut last_key, mut last_id) = (EMPTY, u32::MAX);
     let mut inside = true;
-    let ids = positions
-        .iter()
-        .map(|p| {
-            let (key, in_grid) = keyer.key(p);
-            inside &= in_grid;
-            let Some(key) = key else { return u32::MAX };
+    let mut ids = Vec::with_capacity(positions.len());
+    let mut batch = [EMPTY; KEY_BATCH];
+    for points in positions.chunks(KEY_BATCH) {
+        let keys = &mut batch[..points.len()];
+        inside &= keyer.keys_into(points, keys);
+        ids.extend(keys.iter().map(|&key| {
+            if key == EMPTY {
+                return u32::MAX;
+            }
             if key != last_key {
                 let (id, inserted) = table.get_or_insert(key, next);
                 next += u32::from(inserted);
                 (last_key, last_id) = (key, id);
             }
             last_id
-        })
-        .collect();
+        }));
+    }
     inside.then_some((ids, next as usize))
 }
 
@@ -346,6 +397,51 @@ mod tests {
             .collect();
         let colors = Some((0..n).map(|_| [rng.random(), rng.random(), rng.random()]).collect());
         PointCloud { positions, colors, ..Default::default() }
+    }
+
+    #[test]
+    fn batch_keys_equal_the_keys_of_single_points() {
+        // The batch pass (AVX2 where the CPU has it) against `key` point by point: random
+        // points, voxel boundaries, negative zero, non-finite values and points far beyond
+        // the grid, on the centred grid and on bounding-box grids near and far from zero.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let mut points: Vec<Point3<f32>> = (0..3000)
+            .map(|_| {
+                Point3::new(rng.random_range(-50.0..50.0), rng.random_range(-5.0..5.0), rng.random_range(-1.0..90.0))
+            })
+            .collect();
+        for v in [0.0f32, -0.0, 0.1, -0.1, 0.3, -0.3, 1e-9, -1e-9, 12.5, -12.5] {
+            points.push(Point3::new(v, -v, v * 3.0));
+        }
+        let far = [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, 1e12, -1e12, 3e8, -3e8, 1e5];
+        let mut with_far = points.clone();
+        for &v in &far {
+            with_far.push(Point3::new(v, 1.0, 2.0));
+            with_far.push(Point3::new(0.5, v, -v));
+        }
+        let offset: Vec<Point3<f32>> = points.iter().map(|p| Point3::new(p.x + 3.0e6, p.y - 2.0e6, p.z)).collect();
+        for voxel in [0.1f32, 0.25, 1.0] {
+            let mut keyers = vec![VoxelKeyer::centred(voxel)];
+            keyers.extend(VoxelKeyer::new(&points, voxel).unwrap());
+            keyers.extend(VoxelKeyer::new(&offset, voxel.max(2.0)).unwrap());
+            for keyer in &keyers {
+                for cloud in [&points, &with_far, &offset] {
+                    let mut want_inside = true;
+                    let want: Vec<u64> = cloud
+                        .iter()
+                        .map(|p| {
+                            let (key, inside) = keyer.key(p);
+                            want_inside &= inside;
+                            key.unwrap_or(EMPTY)
+                        })
+                        .collect();
+                    let mut got = vec![0u64; cloud.len()];
+                    let inside = keyer.keys_into(cloud, &mut got);
+                    assert_eq!(inside, want_inside, "voxel {voxel}, origin {:?}", keyer.origin);
+                    assert_eq!(got, want, "voxel {voxel}, origin {:?}", keyer.origin);
+                }
+            }
+        }
     }
 
     /// Independent reference: voxel of each point by floor division, grouped in a BTreeMap.
