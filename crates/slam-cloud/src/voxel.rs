@@ -420,12 +420,17 @@ mod tests {
             with_far.push(Point3::new(0.5, v, -v));
         }
         let offset: Vec<Point3<f32>> = points.iter().map(|p| Point3::new(p.x + 3.0e6, p.y - 2.0e6, p.z)).collect();
+        // A grid whose origin lies beyond 2^30 voxels, where the single-point keys serve.
+        let remote: Vec<Point3<f32>> = (0..64).map(|i| Point3::new(3.0e9 + 256.0 * i as f32, 1.0, 2.0)).collect();
         for voxel in [0.1f32, 0.25, 1.0] {
             let mut keyers = vec![VoxelKeyer::centred(voxel)];
             keyers.extend(VoxelKeyer::new(&points, voxel).unwrap());
             keyers.extend(VoxelKeyer::new(&offset, voxel.max(2.0)).unwrap());
+            let far_grid = VoxelKeyer::new(&remote, 1.0).unwrap().unwrap();
+            assert!(far_grid.origin[0] >= 1 << 30);
+            keyers.push(far_grid);
             for keyer in &keyers {
-                for cloud in [&points, &with_far, &offset] {
+                for cloud in [&points, &with_far, &offset, &remote] {
                     let mut want_inside = true;
                     let want: Vec<u64> = cloud
                         .iter()
