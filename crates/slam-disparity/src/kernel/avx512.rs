@@ -5,8 +5,8 @@
 use std::arch::x86_64::*;
 
 use super::x86::{
-    ByteDeltas, ColumnFeed, InMemory, Lanes16, RowFeed, StoredColumns, WindowSums, first_lane, split_scratch,
-    update_columns, update_columns_small, winner_search,
+    ByteDeltas, ColumnFeed, InMemory, Lanes16, RowFeed, WindowSums, first_lane, split_scratch, update_columns,
+    update_columns_small, winner_search,
 };
 use super::{RowShape, WtaRow};
 
@@ -37,41 +37,32 @@ pub unsafe fn update_colsums_small_avx512(colsum: &mut [u16], dp: usize, add: (&
     unsafe { update_columns_small::<__m512i>(colsum, dp, add, sub) }
 }
 
-/// # Safety
-/// AVX-512 BW must be available; `colsum` holds `(out.len() + 2 radius) * dp` lanes, `sums` holds
-/// `3 dp` lanes, `dp` is a multiple of 32 and `1 <= d_count <= dp`; every cost fits `u16` below 0xFFFF.
-#[target_feature(enable = "avx512f,avx512bw")]
-pub unsafe fn row_wta_avx512(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut WtaRow, eval: &[bool]) {
-    let feed = StoredColumns { sums: colsum.as_ptr(), dp: shape.dp };
-    // SAFETY: the caller's contract; the stored columns are the colsum's.
-    unsafe { row_wta_avx512_fed(shape, feed, sums, out, eval) }
-}
-
-/// [`row_wta_avx512`] that first moves every column sum down one row: `change.add` (left, padded
-/// right) enters and `change.sub` leaves, as [`update_colsums_avx512`] would, in the same pass.
+/// The sliding-window winner search on AVX-512 BW, fed by `feed` (see [`RowFeed`]).
 ///
 /// # Safety
-/// As [`row_wta_avx512`] and [`update_colsums_avx512`] for the `out.len() + 2 radius` columns of `colsum`;
-/// every `|l - r|` of the four rows is at most `change.max_pixel_difference`.
+/// AVX-512 BW must be available; the feed's `colsum` holds `(out.len() + 2 radius) * dp` lanes (an
+/// updated feed's rows as [`update_colsums_avx512`] needs them, every `|l - r|` at most their
+/// `max_pixel_difference`), `sums` holds `3 dp` lanes, `dp` is a multiple of 32 and
+/// `1 <= d_count <= dp`; every cost fits `u16` below 0xFFFF.
 #[target_feature(enable = "avx512f,avx512bw")]
-pub unsafe fn row_update_wta_avx512(
+pub(super) unsafe fn row_wta_avx512(
     shape: RowShape,
-    colsum: &mut [u16],
-    change: super::RowChange<'_>,
+    feed: RowFeed<'_>,
     sums: &mut [u16],
     out: &mut WtaRow,
     eval: &[bool],
 ) {
     // SAFETY: the caller's contract.
     unsafe {
-        match RowFeed::new(colsum, shape.dp, change) {
+        match feed {
+            RowFeed::Stored(feed) => row_wta_avx512_fed(shape, feed, sums, out, eval),
             RowFeed::Bytes(feed) => row_wta_avx512_fed(shape, feed, sums, out, eval),
             RowFeed::Widened(feed) => row_wta_avx512_fed(shape, feed, sums, out, eval),
         }
     }
 }
 
-/// [`row_wta_avx512`] on any column feed.
+/// [`row_wta_avx512`] on one kind of column feed.
 ///
 /// # Safety
 /// As [`winner_search`] for the feed.

@@ -339,12 +339,12 @@ pub fn row_wta(
         SimdPath::Avx512 if simd_ok && path.is_available() && shape.dp.is_multiple_of(avx512::WIDE) => {
             // SAFETY: AVX-512 BW is available, dp is a multiple of 32, lengths were checked in `ok`,
             // sums16 has 3 dp lanes.
-            unsafe { avx512::row_wta_avx512(shape, colsum, sums16, out, eval) }
+            unsafe { avx512::row_wta_avx512(shape, x86::RowFeed::stored(colsum, shape.dp), sums16, out, eval) }
         }
         #[cfg(target_arch = "x86_64")]
         SimdPath::Avx2 | SimdPath::Avx512 if simd_ok && SimdPath::Avx2.is_available() => {
             // SAFETY: AVX2 is available, lengths were checked in `ok`, sums16 has 3 dp lanes.
-            unsafe { x86::row_wta_avx2(shape, colsum, sums16, out, eval) }
+            unsafe { x86::row_wta_avx2(shape, x86::RowFeed::stored(colsum, shape.dp), sums16, out, eval) }
         }
         #[cfg(target_arch = "x86_64")]
         SimdPath::Sse2 if simd_ok && path.is_available() => {
@@ -406,13 +406,23 @@ pub fn update_and_row_wta(
                     // SAFETY: AVX-512 BW is available, dp is a multiple of 32, every length was
                     // checked above, sums16 has 3 dp lanes and the differences are bounded by
                     // `change.max_pixel_difference`.
-                    unsafe { avx512::row_update_wta_avx512(shape, colsum, change, sums16, out, eval) };
+                    unsafe {
+                        avx512::row_wta_avx512(
+                            shape,
+                            x86::RowFeed::updated(colsum, shape.dp, change),
+                            sums16,
+                            out,
+                            eval,
+                        )
+                    };
                     return;
                 }
                 SimdPath::Avx2 | SimdPath::Avx512 if SimdPath::Avx2.is_available() => {
                     // SAFETY: AVX2 is available, every length was checked above, sums16 has 3 dp
                     // lanes and the differences are bounded by `change.max_pixel_difference`.
-                    unsafe { x86::row_update_wta_avx2(shape, colsum, change, sums16, out, eval) };
+                    unsafe {
+                        x86::row_wta_avx2(shape, x86::RowFeed::updated(colsum, shape.dp, change), sums16, out, eval)
+                    };
                     return;
                 }
                 _ => {}

@@ -70,9 +70,8 @@ pub(super) unsafe fn update_columns<V: Lanes16>(
 }
 
 /// [`update_columns`] for a row added and a row removed whose pixel differences are at most 127:
-/// `|l_add - r_add| - |l_sub - r_sub|` then fits a signed byte, so both differences and their
-/// difference are taken on full byte vectors (twice the lanes of the `u16` sums) and only the
-/// result is widened. The same integer sums, so bit-identical to [`update_columns`].
+/// the byte-delta column update of [`UpdatedColumns`], without a winner search. The same integer
+/// sums, so bit-identical to [`update_columns`].
 ///
 /// # Safety
 /// As [`update_columns`] with `sub` given; every `|l - r|` of the four rows is at most 127.
@@ -80,33 +79,15 @@ pub(super) unsafe fn update_columns<V: Lanes16>(
 pub(super) unsafe fn update_columns_small<V: ByteDeltas>(
     colsum: &mut [u16],
     dp: usize,
-    (l_add, r_add): (&[u8], &[u8]),
-    (l_sub, r_sub): (&[u8], &[u8]),
+    add: (&[u8], &[u8]),
+    sub: (&[u8], &[u8]),
 ) {
-    let cs = colsum.as_mut_ptr();
-    // Groups of `2 V::LANES` lanes from byte vectors; an odd last group of `V::LANES` as before.
-    let pairs = dp / (2 * V::LANES) * (2 * V::LANES);
-    for (i, (&la, &ls)) in l_add.iter().zip(l_sub).enumerate() {
-        // SAFETY: column i has dp lanes inside colsum, the right rows have i + dp bytes (caller
-        // contract); the instruction set is there.
-        unsafe {
-            let c0 = cs.add(i * dp);
-            let (ra, rs) = (r_add.as_ptr().add(i), r_sub.as_ptr().add(i));
-            let (lav, lsv) = (V::splat_bytes(la), V::splat_bytes(ls));
-            for g in (0..pairs).step_by(2 * V::LANES) {
-                let delta = V::sub_bytes(
-                    V::absdiff_bytes(V::load_bytes(ra.add(g)), lav),
-                    V::absdiff_bytes(V::load_bytes(rs.add(g)), lsv),
-                );
-                let (lo, hi) = V::widen_signed(delta);
-                V::store(c0.add(g), V::add(V::load(c0.add(g)), lo));
-                V::store(c0.add(g + V::LANES), V::add(V::load(c0.add(g + V::LANES)), hi));
-            }
-            if pairs < dp {
-                let (a, s) = (V::absdiff_widened(ra.add(pairs), la), V::absdiff_widened(rs.add(pairs), ls));
-                V::store(c0.add(pairs), V::sub(V::add(V::load(c0.add(pairs)), a), s));
-            }
-        }
+    let columns = add.0.len().min(sub.0.len());
+    let mut feed = UpdatedColumns::<true> { sums: colsum.as_mut_ptr(), dp, add, sub };
+    for c in 0..columns {
+        // SAFETY: the caller's contract (column c lies inside colsum, the right rows have c + dp
+        // bytes); dp is a multiple of `V::LANES`.
+        unsafe { feed.update::<V>(c, dp / V::LANES, |_, _| {}) }
     }
 }
 
@@ -315,41 +296,32 @@ impl<V: Copy> WindowSums<V> for InMemory<'_> {
     }
 }
 
-/// # Safety
-/// AVX2 must be available; `colsum` holds `(out.len() + 2 radius) * dp` lanes, `sums` holds `dp` lanes,
-/// `dp` is a multiple of 16 and `1 <= d_count <= dp`; every cost fits `u16` below 0xFFFF.
-#[target_feature(enable = "avx2")]
-pub unsafe fn row_wta_avx2(shape: RowShape, colsum: &[u16], sums: &mut [u16], out: &mut WtaRow, eval: &[bool]) {
-    let feed = StoredColumns { sums: colsum.as_ptr(), dp: shape.dp };
-    // SAFETY: the caller's contract; the stored columns are the colsum's.
-    unsafe { row_wta_avx2_fed(shape, feed, sums, out, eval) }
-}
-
-/// [`row_wta_avx2`] that first moves every column sum down one row: `change.add` (left, padded
-/// right) enters and `change.sub` leaves, as [`update_colsums_avx2`] would, in the same pass.
+/// The sliding-window winner search on AVX2, fed by `feed` (see [`RowFeed`]).
 ///
 /// # Safety
-/// As [`row_wta_avx2`] and [`update_colsums_avx2`] for the `out.len() + 2 radius` columns of `colsum`;
-/// every `|l - r|` of the four rows is at most `change.max_pixel_difference`.
+/// AVX2 must be available; the feed's `colsum` holds `(out.len() + 2 radius) * dp` lanes (an
+/// updated feed's rows as [`update_colsums_avx2`] needs them, every `|l - r|` at most their
+/// `max_pixel_difference`), `sums` holds `3 dp` lanes, `dp` is a multiple of 16 and
+/// `1 <= d_count <= dp`; every cost fits `u16` below 0xFFFF.
 #[target_feature(enable = "avx2")]
-pub unsafe fn row_update_wta_avx2(
+pub(super) unsafe fn row_wta_avx2(
     shape: RowShape,
-    colsum: &mut [u16],
-    change: super::RowChange<'_>,
+    feed: RowFeed<'_>,
     sums: &mut [u16],
     out: &mut WtaRow,
     eval: &[bool],
 ) {
     // SAFETY: the caller's contract.
     unsafe {
-        match RowFeed::new(colsum, shape.dp, change) {
+        match feed {
+            RowFeed::Stored(feed) => row_wta_avx2_fed(shape, feed, sums, out, eval),
             RowFeed::Bytes(feed) => row_wta_avx2_fed(shape, feed, sums, out, eval),
             RowFeed::Widened(feed) => row_wta_avx2_fed(shape, feed, sums, out, eval),
         }
     }
 }
 
-/// [`row_wta_avx2`] on any column feed.
+/// [`row_wta_avx2`] on one kind of column feed.
 ///
 /// # Safety
 /// As [`winner_search`] for the feed.
@@ -576,8 +548,10 @@ impl<V: Lanes16> ColumnFeed<V> for StoredColumns {
 }
 
 /// Column sums moved down one row as they are fed: row `add` enters and row `sub` leaves.
-/// With `BYTE_DELTAS` their differences are taken as bytes as in [`update_columns_small`] (every
-/// `|l - r|` of the four rows must then be at most 127), otherwise widened as in [`update_columns`].
+/// With `BYTE_DELTAS`, `|l_add - r_add| - |l_sub - r_sub|` is taken on full byte vectors (twice
+/// the lanes of the `u16` sums) and widened once, which needs every `|l - r|` of the four rows at
+/// most 127 (the difference then fits a signed byte); otherwise both are widened per group as in
+/// [`update_columns`].
 pub(super) struct UpdatedColumns<'a, const BYTE_DELTAS: bool> {
     pub(super) sums: *mut u16,
     pub(super) dp: usize,
@@ -587,17 +561,25 @@ pub(super) struct UpdatedColumns<'a, const BYTE_DELTAS: bool> {
     pub(super) sub: (&'a [u8], &'a [u8]),
 }
 
-/// The updated-column feed of one row change: byte deltas where every difference fits them.
+/// Where one row's winner search gets its column sums: as they are, or moved down by a row
+/// change first (byte deltas where every difference fits them).
 pub(super) enum RowFeed<'a> {
-    /// Differences of at most 127: taken as bytes.
+    /// The column sums as they are.
+    Stored(StoredColumns),
+    /// Moved down by a change whose differences are at most 127: taken as bytes.
     Bytes(UpdatedColumns<'a, true>),
-    /// Larger differences: widened per group.
+    /// Moved down by a change with larger differences: widened per group.
     Widened(UpdatedColumns<'a, false>),
 }
 
 impl<'a> RowFeed<'a> {
-    /// The feed that moves the `dp`-lane columns of `colsum` down by `change`.
-    pub(super) fn new(colsum: &mut [u16], dp: usize, change: super::RowChange<'a>) -> Self {
+    /// The `dp`-lane columns of `colsum` as they are.
+    pub(super) fn stored(colsum: &[u16], dp: usize) -> Self {
+        Self::Stored(StoredColumns { sums: colsum.as_ptr(), dp })
+    }
+
+    /// The `dp`-lane columns of `colsum`, moved down by `change` as they are fed.
+    pub(super) fn updated(colsum: &mut [u16], dp: usize, change: super::RowChange<'a>) -> Self {
         let (sums, add, sub) = (colsum.as_mut_ptr(), change.add, change.sub);
         if change.max_pixel_difference <= 127 {
             Self::Bytes(UpdatedColumns { sums, dp, add, sub })
