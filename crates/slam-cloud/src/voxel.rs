@@ -207,14 +207,27 @@ pub(crate) fn voxel_ids(positions: &[Point3<f32>], voxel_m: f32) -> Result<(Vec<
 const KEY_BATCH: usize = 256;
 
 impl VoxelKeyer {
-    /// [`Self::key`] of every point into `keys` ([`EMPTY`] for non-finite points, never a key:
-    /// keys use 63 bits); whether every finite point lies inside the grid.
-    fn keys_into(&self, points: &[Point3<f32>], keys: &mut [u64]) -> bool {
+    /// Whether [`Self::keys_into`] may take the AVX2 pass: the CPU has it and the grid origin
+    /// lies within 2^30 voxels of zero (decided once per cloud).
+    fn avx2_keys(&self) -> bool {
         #[cfg(target_arch = "x86_64")]
-        if self.origin.iter().all(|o| o.abs() < 1 << 30) && std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: AVX2 is available (checked above).
+        if self.origin.iter().all(|o| o.abs() < 1 << 30) {
+            return std::arch::is_x86_feature_detected!("avx2");
+        }
+        false
+    }
+
+    /// [`Self::key`] of every point into `keys` ([`EMPTY`] for non-finite points, never a key:
+    /// keys use 63 bits), on AVX2 when `avx2` (from [`Self::avx2_keys`]); whether every finite
+    /// point lies inside the grid.
+    fn keys_into(&self, points: &[Point3<f32>], keys: &mut [u64], avx2: bool) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if avx2 {
+            // SAFETY: AVX2 is available (`avx2_keys` checked it).
             return unsafe { self.keys_into_avx2(points, keys) };
         }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = avx2;
         let mut inside = true;
         for (k, p) in keys.iter_mut().zip(points) {
             let (key, in_grid) = self.key(p);
@@ -258,9 +271,10 @@ fn assign_ids(positions: &[Point3<f32>], keyer: &VoxelKeyer, table: &mut VoxelTa
     let mut inside = true;
     let mut ids = Vec::with_capacity(positions.len());
     let mut batch = [EMPTY; KEY_BATCH];
+    let avx2 = keyer.avx2_keys();
     for points in positions.chunks(KEY_BATCH) {
         let keys = &mut batch[..points.len()];
-        inside &= keyer.keys_into(points, keys);
+        inside &= keyer.keys_into(points, keys, avx2);
         ids.extend(keys.iter().map(|&key| {
             if key == EMPTY {
                 return u32::MAX;
@@ -441,7 +455,7 @@ mod tests {
                         })
                         .collect();
                     let mut got = vec![0u64; cloud.len()];
-                    let inside = keyer.keys_into(cloud, &mut got);
+                    let inside = keyer.keys_into(cloud, &mut got, keyer.avx2_keys());
                     assert_eq!(inside, want_inside, "voxel {voxel}, origin {:?}", keyer.origin);
                     assert_eq!(got, want, "voxel {voxel}, origin {:?}", keyer.origin);
                 }
