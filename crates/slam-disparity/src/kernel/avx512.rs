@@ -153,6 +153,18 @@ impl Lanes16 for __m512i {
         // SAFETY: AVX-512 BW is available (caller contract).
         first_lane::<WIDE, 1>(groups, |g| unsafe { _mm512_cmpeq_epi16_mask(get(g), value) })
     }
+    #[inline(always)]
+    unsafe fn at_most_bits(groups: usize, get: impl Fn(usize) -> Self, value: Self) -> Option<u64> {
+        // Up to two groups of 32 lanes (beyond, two words of masks measured slower than the
+        // runner-up minimum).
+        // SAFETY: AVX-512 BW is available (caller contract).
+        let at_most = |g: usize| u64::from(unsafe { _mm512_cmple_epu16_mask(get(g), value) });
+        match groups {
+            1 => Some(at_most(0)),
+            2 => Some(at_most(0) | (at_most(1) << 32)),
+            _ => None,
+        }
+    }
 }
 
 impl ByteDeltas for __m512i {

@@ -477,9 +477,10 @@ mod tests {
     #[test]
     fn fused_update_and_search_equal_the_two_steps_on_every_path() {
         // Raw (differences up to 255, widened) and prefiltered (up to 62, byte deltas); one,
-        // two, three and five 16-lane groups (odd and even pairs of the byte path).
+        // two, three, four and five 16-lane groups (odd and even pairs of the byte path; one and two
+        // 32-lane groups on AVX-512, where uniqueness is decided on lane masks).
         for (max_value, radius) in [(255u8, 2usize), (62, 4)] {
-            for d_count in [9usize, 32, 48, 80] {
+            for d_count in [9usize, 32, 48, 64, 80] {
                 let shape = RowShape::new(d_count, radius, 15);
                 let outputs = 37;
                 let n = outputs + 2 * radius;

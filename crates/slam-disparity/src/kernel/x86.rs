@@ -415,6 +415,13 @@ pub(super) trait Lanes16: Copy {
     /// # Safety
     /// As [`Lanes16::splat`].
     unsafe fn first_equal(groups: usize, get: impl Fn(usize) -> Self, value: Self) -> usize;
+    /// The lanes of the `groups` vectors `get(0..groups)` that are at most `value`, one bit per
+    /// lane, where comparisons give lane masks directly and the lanes fit one word (AVX-512, up
+    /// to 64 lanes); `None` where a second minimum over the lanes is cheaper (AVX2).
+    ///
+    /// # Safety
+    /// As [`Lanes16::splat`].
+    unsafe fn at_most_bits(groups: usize, get: impl Fn(usize) -> Self, value: Self) -> Option<u64>;
 }
 
 impl Lanes16 for __m256i {
@@ -479,6 +486,12 @@ impl Lanes16 for __m256i {
                 _mm256_movemask_epi8(_mm256_permute4x64_epi64(packed, 0b11_01_10_00)) as u32
             })
         }
+    }
+    #[inline(always)]
+    unsafe fn at_most_bits(_groups: usize, _get: impl Fn(usize) -> Self, _value: Self) -> Option<u64> {
+        // Comparisons give vectors here: packing them into masks measured slower than the
+        // runner-up minimum.
+        None
     }
 }
 
@@ -658,6 +671,12 @@ impl<V: ByteDeltas, const BYTE_DELTAS: bool> ColumnFeed<V> for UpdatedColumns<'_
     }
 }
 
+/// Lanes before and after the winner search's copy of the window sums (one vector of the widest
+/// path, so that the copy stays aligned to the vectors).
+const STASH_GUARD: usize = 32;
+/// Most lanes the winner search copies to read the winner's neighbours.
+const MAX_STASHED: usize = 256;
+
 /// The sliding-window winner search on vectors of `V::LANES` u16 lanes (AVX2, AVX-512): window
 /// sums in `acc` (`shape.dp / V::LANES` vectors, padding lanes in the last one only), the
 /// near-lane window `near` (see [`split_scratch`]) for the uniqueness test.
@@ -684,8 +703,13 @@ pub(super) unsafe fn winner_search<V: Lanes16>(
             *v = u16::MAX;
         }
     }
+    // Up to MAX_STASHED lanes, the winner's neighbours are read from a copy of the lanes with a
+    // guard lane on each side.
+    let mut stash = [u16::MAX; 2 * STASH_GUARD + MAX_STASHED];
+    let stashed = dp <= MAX_STASHED;
     // SAFETY: every pointer below stays inside colsum (columns < out.len() + 2 radius, dp lanes
-    // each) or near (2 dp lanes, read from dp - k with k < dp); the instruction set is there.
+    // each), near (2 dp lanes, read from dp - k with k < dp) or the stash (lanes -1 ..= dp from
+    // its guard, used when dp <= MAX_STASHED); the instruction set is there.
     unsafe {
         let mask = V::load(pad.as_ptr());
         for g in 0..groups {
@@ -709,18 +733,53 @@ pub(super) unsafe fn winner_search<V: Lanes16>(
             for g in 0..groups - 1 {
                 minv = V::min(minv, acc.get(g));
             }
-            let best = V::splat(V::horizontal_min(minv));
+            let best_cost = V::horizontal_min(minv);
+            let best = V::splat(best_cost);
             let k = V::first_equal(groups, masked, best);
-            let mut r = acc.with_lanes(|costs| finish_u16(shape, costs, k));
-            if shape.uniqueness_ratio > 0 {
-                // The cheapest lane outside k - 1 ..= k + 1 (0xFFFF: none).
-                let hide = near.as_ptr().add(dp - k);
-                let mut far = V::splat(u16::MAX);
+            let mut r = if stashed {
+                // The masked lanes between the guards: the neighbours of any k are two plain
+                // loads, 0xFFFF (no neighbour) at both ends and in the padding lanes.
+                let lanes_at = stash.as_mut_ptr().add(STASH_GUARD);
                 for g in 0..groups {
-                    far = V::min(far, V::or(masked(g), V::load(hide.add(g * lanes))));
+                    V::store(lanes_at.add(g * lanes), masked(g));
                 }
-                let runner_up = u32::from(V::horizontal_min(far));
-                r.unique = shape.is_unique(r.cost, if runner_up == 0xFFFF { u32::MAX } else { runner_up });
+                let outside_as_max = |c: u16| if c == u16::MAX { u32::MAX } else { u32::from(c) };
+                WtaResult {
+                    k: k as u16,
+                    unique: true,
+                    cost: u32::from(best_cost),
+                    cost_prev_lane: outside_as_max(*lanes_at.add(k).sub(1)),
+                    cost_next_lane: outside_as_max(*lanes_at.add(k + 1)),
+                }
+            } else {
+                acc.with_lanes(|costs| finish_u16(shape, costs, k))
+            };
+            if shape.uniqueness_ratio > 0 {
+                // Ambiguous when a lane other than the winner and its neighbours costs at most the
+                // threshold. With lane masks: the lanes at most the threshold (which needs the
+                // best cost but not the winner's lane, so it does not wait for it), the winner's
+                // three cleared (`k < 64` there). Otherwise: the cheapest lane outside
+                // k - 1 ..= k + 1 (0xFFFF: none) against the threshold.
+                let by_mask = match shape.uniqueness_threshold(r.cost) {
+                    Some(threshold) => {
+                        let threshold = V::splat(threshold.min(super::U16_MAX_COST) as u16);
+                        let near = (3u64 << k) | ((1u64 << k) >> 1);
+                        V::at_most_bits(groups, masked, threshold).map(|bits| bits & !near == 0)
+                    }
+                    None => Some(true),
+                };
+                r.unique = match by_mask {
+                    Some(unique) => unique,
+                    None => {
+                        let hide = near.as_ptr().add(dp - k);
+                        let mut far = V::splat(u16::MAX);
+                        for g in 0..groups {
+                            far = V::min(far, V::or(masked(g), V::load(hide.add(g * lanes))));
+                        }
+                        let runner_up = u32::from(V::horizontal_min(far));
+                        shape.is_unique(r.cost, if runner_up == 0xFFFF { u32::MAX } else { runner_up })
+                    }
+                };
             }
             out.set(i, r);
         }
