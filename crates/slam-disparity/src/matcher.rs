@@ -26,6 +26,10 @@ struct BandScratch {
     /// `cost << 32 | output index` (`u64::MAX` when none), so that the lowest cost and then the
     /// leftmost output wins with one `min`.
     right_key: Vec<u64>,
+    /// Per output of the row: its right pixel and its key for `right_key` (built in vectorised
+    /// passes, so that the scatter and the check loops do only their memory accesses).
+    left_slot: Vec<u32>,
+    left_key: Vec<u64>,
     /// Which outputs of the row the winner search evaluates (textured and on the output grid).
     eval: Vec<bool>,
     /// Per output of the row: whether it passed uniqueness and the left-right check.
@@ -514,6 +518,8 @@ impl Band<'_> {
             params: self.params,
             wta,
             right_key: &mut s.right_key,
+            left_slot: &mut s.left_slot,
+            left_key: &mut s.left_key,
             valid: &mut s.valid,
             disparity: d_out,
             cost: c_out,
@@ -536,6 +542,9 @@ struct FinishRow<'a> {
     wta: &'a WtaRow,
     /// Per right pixel, the best left winner mapping onto it (see `BandScratch::right_key`).
     right_key: &'a mut [u64],
+    /// Per output: its right pixel and its key (see `BandScratch::left_slot`).
+    left_slot: &'a mut Vec<u32>,
+    left_key: &'a mut Vec<u64>,
     /// Per output, whether it passed uniqueness and the left-right check.
     valid: &'a mut Vec<bool>,
     /// Left disparities of the searched columns `x_lo..x_hi`.
@@ -561,22 +570,40 @@ unsafe fn finish_winners_avx2(job: FinishRow<'_>) {
 /// data: validity changes from pixel to pixel, so the loops select rather than branch on it.
 #[inline(always)]
 fn finish_winners(job: FinishRow<'_>) {
-    let FinishRow { geo: g, params: p, wta, right_key, valid, disparity: d_out, cost: c_out, right: r_row } = job;
+    let FinishRow {
+        geo: g,
+        params: p,
+        wta,
+        right_key,
+        left_slot,
+        left_key,
+        valid,
+        disparity: d_out,
+        cost: c_out,
+        right: r_row,
+    } = job;
     for (c, &v) in c_out.iter_mut().zip(&wta.cost) {
         *c = v;
     }
     // Output i is pixel x = x_lo + i; lane k is disparity d = max_d - k, so its right pixel is
     // x - d = right_base + i + k (never negative: x_lo >= radius + max(max_d, 0)).
     let right_base = (g.x_lo as i64 - i64::from(g.max_d)).max(0) as usize;
-    let winners = || wta.k.iter().zip(&wta.unique).enumerate();
     if p.lr_check_px.is_some() {
         // Pass 1: uniqueness survivors compete for their right pixel (untextured windows were
         // never evaluated: `unique` is false there), lowest cost then leftmost output first.
         right_key.fill(u64::MAX);
-        for ((i, (&k, &unique)), &cost) in winners().zip(&wta.cost) {
-            let rejected = u64::from(!unique).wrapping_neg();
-            let key = (u64::from(cost) << 32) | i as u64 | rejected;
-            if let Some(slot) = right_key.get_mut(right_base + i + usize::from(k)) {
+        left_slot.clear();
+        left_slot.extend(wta.k.iter().enumerate().map(|(i, &k)| (right_base + i + usize::from(k)) as u32));
+        left_key.clear();
+        left_key.extend(
+            wta.cost
+                .iter()
+                .zip(&wta.unique)
+                .enumerate()
+                .map(|(i, (&cost, &unique))| (u64::from(cost) << 32) | i as u64 | u64::from(!unique).wrapping_neg()),
+        );
+        for (&slot, &key) in left_slot.iter().zip(left_key.iter()) {
+            if let Some(slot) = right_key.get_mut(slot as usize) {
                 *slot = (*slot).min(key);
             }
         }
@@ -597,10 +624,14 @@ fn finish_winners(job: FinishRow<'_>) {
             // (never true for a negative or NaN tolerance).
             let tolerance = if tolerance >= 0.0 { tolerance.min(1e9) as i32 } else { -1 };
             valid.resize(wta.len(), false);
-            for (v, (i, (&k, &unique))) in valid.iter_mut().zip(winners()) {
-                let key = right_key.get(right_base + i + usize::from(k)).copied().unwrap_or(u64::MAX);
-                let close = (i as i32 - key as u32 as i32).abs() <= tolerance;
-                *v = unique & (key != u64::MAX) & close;
+            // The winner of each output's right pixel, in place of the pixel (u32::MAX: none, as
+            // u64::MAX has all ones below bit 32); then the check, vectorised.
+            for slot in left_slot.iter_mut() {
+                *slot = right_key.get(*slot as usize).map_or(u32::MAX, |&key| key as u32);
+            }
+            for ((v, (i, &j)), &unique) in valid.iter_mut().zip(left_slot.iter().enumerate()).zip(&wta.unique) {
+                let j = j as i32;
+                *v = unique & (j != -1) & ((i as i32 - j).abs() <= tolerance);
             }
         }
         None => valid.extend_from_slice(&wta.unique),
