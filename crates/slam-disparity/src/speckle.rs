@@ -68,6 +68,7 @@ fn union(parent: &mut [u32], a: u32, b: u32) {
 
 /// Per pixel of a row: bit 0 set when valid, bit 1 when it continues the run of its left
 /// neighbour (both valid and within the tolerance); so 0 = invalid, 1 = starts a run, 3 = continues one.
+#[inline(always)]
 fn row_codes(row: &[f32], max_diff_px: f32, codes: &mut Vec<u8>) {
     codes.clear();
     codes.resize(row.len(), 0);
@@ -85,6 +86,7 @@ fn row_codes(row: &[f32], max_diff_px: f32, codes: &mut Vec<u8>) {
 }
 
 /// The first position from `x` whose code differs from `value`, eight codes at a time.
+#[inline(always)]
 fn skip_codes(codes: &[u8], mut x: usize, value: u8) -> usize {
     let pattern = u64::from_le_bytes([value; 8]);
     while let Some(Ok(bytes)) = codes.get(x..x + 8).map(<[u8; 8]>::try_from) {
@@ -101,6 +103,7 @@ fn skip_codes(codes: &[u8], mut x: usize, value: u8) -> usize {
 }
 
 /// Appends the runs of one row (its [`row_codes`]) to `runs`.
+#[inline(always)]
 fn row_runs(codes: &[u8], y: u32, runs: &mut Vec<Run>) {
     let mut x = skip_codes(codes, 0, 0);
     while x < codes.len() {
@@ -144,8 +147,20 @@ fn join_rows(
     }
 }
 
+/// [`band_runs`] compiled for AVX2, where the per-pixel passes run 8 pixels per instruction
+/// (the same operations, so the same runs).
+///
+/// # Safety
+/// AVX2 must be available.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn band_runs_avx2(band: &[f32], y0: usize, width: usize, max_diff_px: f32, out: &mut BandRuns) {
+    band_runs(band, y0, width, max_diff_px, out);
+}
+
 /// Finds the runs of rows `y0..` (the rows of `band`, `width` pixels each) and joins them
 /// within the band.
+#[inline(always)]
 fn band_runs(band: &[f32], y0: usize, width: usize, max_diff_px: f32, out: &mut BandRuns) {
     out.runs.clear();
     out.parent.clear();
@@ -192,6 +207,12 @@ pub fn filter_speckles(
     bands.resize_with(n_bands, BandRuns::default);
     let bands = &mut bands[..n_bands];
     bands.par_iter_mut().zip(image.par_chunks(band_rows * width)).enumerate().for_each(|(b, (out, rows))| {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 is available (checked above).
+            unsafe { band_runs_avx2(rows, b * band_rows, width, max_diff_px, out) };
+            return;
+        }
         band_runs(rows, b * band_rows, width, max_diff_px, out);
     });
     // One union-find over all runs: the bands' own joins, then the joins across band borders.

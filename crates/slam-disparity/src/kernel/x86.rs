@@ -706,7 +706,7 @@ pub(super) unsafe fn winner_search<V: Lanes16>(
     // Up to MAX_STASHED lanes, the winner's neighbours are read from a copy of the lanes with a
     // guard lane on each side.
     let mut stash = [u16::MAX; 2 * STASH_GUARD + MAX_STASHED];
-    let stashed = dp <= MAX_STASHED;
+    let stashed = groups * lanes <= MAX_STASHED;
     // SAFETY: every pointer below stays inside colsum (columns < out.len() + 2 radius, dp lanes
     // each), near (2 dp lanes, read from dp - k with k < dp) or the stash (lanes -1 ..= dp from
     // its guard, used when dp <= MAX_STASHED); the instruction set is there.
