@@ -237,16 +237,20 @@ pub fn filter_speckles(
         let (first_above, first_below) = (offsets[b - 1] + above.last_row.start, offsets[b] + below.first_row.start);
         join_rows(above_runs, first_above, below_runs, first_below, row(y - 1), row(y), max_diff_px, parent);
     }
+    // Every parent lies at or below its run (unions hang the higher root under the lower, path
+    // halving skips to lower runs), so one pass in run order turns each parent into the root.
+    for i in 0..parent.len() {
+        let p = parent[i] as usize;
+        parent[i] = parent[p];
+    }
     size.clear();
     size.resize(parent.len(), 0);
     let all_runs = || bands.iter().flat_map(|band| band.runs.iter());
-    for (i, run) in all_runs().enumerate() {
-        let root = find(parent, i as u32) as usize;
-        size[root] = size[root].saturating_add(run.x1 - run.x0);
+    for (run, &root) in all_runs().zip(parent.iter()) {
+        size[root as usize] = size[root as usize].saturating_add(run.x1 - run.x0);
     }
-    for (i, run) in all_runs().enumerate() {
-        let root = find(parent, i as u32) as usize;
-        if size[root] <= max_size {
+    for (run, &root) in all_runs().zip(parent.iter()) {
+        if size[root as usize] <= max_size {
             let o = run.y as usize * width;
             if let Some(px) = image.get_mut(o + run.x0 as usize..o + run.x1 as usize) {
                 px.fill(f32::NAN);
