@@ -16,11 +16,45 @@ pub fn xsobel_clipped(src: &GrayView<'_>, cap: u8, dst: &mut Vec<u8>) {
         let up = src.row(y.saturating_sub(1));
         let mid = src.row(y);
         let down = src.row((y + 1).min(h - 1));
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512bw") {
+            // SAFETY: AVX-512 BW is available (checked above).
+            unsafe { xsobel_row_avx512(up, mid, down, cap, out) };
+            return;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 is available (checked above).
+            unsafe { xsobel_row_avx2(up, mid, down, cap, out) };
+            return;
+        }
         xsobel_row(up, mid, down, cap, out);
     });
 }
 
+/// [`xsobel_row`] compiled for AVX2: 16 pixels per instruction instead of 8 (the same
+/// arithmetic, so the same bytes).
+///
+/// # Safety
+/// AVX2 must be available.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn xsobel_row_avx2(up: &[u8], mid: &[u8], down: &[u8], cap: u8, out: &mut [u8]) {
+    xsobel_row(up, mid, down, cap, out);
+}
+
+/// [`xsobel_row`] compiled for AVX-512 BW (32 pixels per instruction).
+///
+/// # Safety
+/// AVX-512 BW must be available.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw")]
+unsafe fn xsobel_row_avx512(up: &[u8], mid: &[u8], down: &[u8], cap: u8, out: &mut [u8]) {
+    xsobel_row(up, mid, down, cap, out);
+}
+
 /// One row of [`xsobel_clipped`]; all slices have the row's width.
+#[inline(always)]
 fn xsobel_row(up: &[u8], mid: &[u8], down: &[u8], cap: u8, out: &mut [u8]) {
     let w = out.len();
     if up.len() < w || mid.len() < w || down.len() < w {
