@@ -526,6 +526,12 @@ impl Band<'_> {
             right: r_row,
         };
         #[cfg(target_arch = "x86_64")]
+        if self.path == SimdPath::Avx512 && SimdPath::Avx512.is_available() {
+            // SAFETY: AVX-512 BW is available (checked above).
+            unsafe { finish_winners_avx512(job) };
+            return;
+        }
+        #[cfg(target_arch = "x86_64")]
         if matches!(self.path, SimdPath::Avx2 | SimdPath::Avx512) && SimdPath::Avx2.is_available() {
             // SAFETY: AVX2 is available (checked above).
             unsafe { finish_winners_avx2(job) };
@@ -553,6 +559,16 @@ struct FinishRow<'a> {
     cost: &'a mut [u32],
     /// The whole right-view row.
     right: &'a mut [f32],
+}
+
+/// [`finish_winners`] compiled for AVX-512 BW, 16 outputs per instruction (same bits).
+///
+/// # Safety
+/// AVX-512 BW must be available.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw")]
+unsafe fn finish_winners_avx512(job: FinishRow<'_>) {
+    finish_winners(job);
 }
 
 /// [`finish_winners`] compiled for AVX2, where its loops run 8 outputs per instruction
