@@ -26,8 +26,9 @@ struct BandScratch {
     /// `cost << 32 | output index` (`u64::MAX` when none), so that the lowest cost and then the
     /// leftmost output wins with one `min`.
     right_key: Vec<u64>,
-    /// Per output of the row: its right pixel and its key for `right_key` (built in vectorised
-    /// passes, so that the scatter and the check loops do only their memory accesses).
+    /// Per output of the row: its right pixel (then, for the check, the output that won that
+    /// pixel) and its key for `right_key`; built in vectorised passes, so that the scatter and
+    /// the check loops do only their memory accesses.
     left_slot: Vec<u32>,
     left_key: Vec<u64>,
     /// Which outputs of the row the winner search evaluates (textured and on the output grid).

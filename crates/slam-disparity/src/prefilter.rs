@@ -155,6 +155,31 @@ mod tests {
     }
 
     #[test]
+    fn xsobel_builds_for_every_instruction_set_agree() {
+        // The rows compiled for AVX2 / AVX-512 (chosen by `xsobel_clipped` where available) and
+        // the baseline build of the same loop, on random bytes of several widths.
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        for w in [1usize, 2, 3, 17, 64, 641] {
+            let data: Vec<u8> = (0..w * 4)
+                .map(|_| {
+                    state ^= state << 13;
+                    state ^= state >> 7;
+                    state ^= state << 17;
+                    state as u8
+                })
+                .collect();
+            let view = GrayView { data: &data, width: w as u32, height: 4, stride: w };
+            let mut dispatched = Vec::new();
+            xsobel_clipped(&view, 31, &mut dispatched);
+            for y in 0..4 {
+                let mut baseline = vec![0u8; w];
+                xsobel_row(view.row(y.max(1) - 1), view.row(y), view.row((y + 1).min(3)), 31, &mut baseline);
+                assert_eq!(baseline, dispatched[y * w..(y + 1) * w], "width {w}, row {y}");
+            }
+        }
+    }
+
+    #[test]
     fn normalized_response_of_a_flat_image_is_cap() {
         let data = vec![100u8; 12 * 10];
         let view = GrayView { data: &data, width: 12, height: 10, stride: 12 };

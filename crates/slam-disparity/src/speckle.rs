@@ -305,6 +305,34 @@ mod tests {
     }
 
     #[test]
+    fn run_search_builds_agree() {
+        // The run search compiled for AVX2 (what `filter_speckles` runs where available) and its
+        // baseline build find the same runs and the same joins.
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let (w, h) = (97, 13);
+        let d: Vec<f32> = (0..w * h)
+            .map(|_| {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                if state.is_multiple_of(5) { f32::NAN } else { ((state >> 8) % 4) as f32 * 0.75 }
+            })
+            .collect();
+        let runs = |out: &BandRuns| out.runs.iter().map(|r| (r.y, r.x0, r.x1)).collect::<Vec<_>>();
+        let mut baseline = BandRuns::default();
+        band_runs(&d, 0, w, 1.0, &mut baseline);
+        assert!(baseline.runs.len() > 100);
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            let mut built = BandRuns::default();
+            // SAFETY: AVX2 is available (checked above).
+            unsafe { band_runs_avx2(&d, 0, w, 1.0, &mut built) };
+            assert_eq!(runs(&built), runs(&baseline));
+            assert_eq!(built.parent, baseline.parent);
+        }
+    }
+
+    #[test]
     fn small_islands_go_large_regions_stay() {
         // 6x4: a 2-pixel island of 9.0 inside a region of 2.0; a lone 5.0 pixel.
         let mut d = vec![2.0f32; 24];

@@ -709,7 +709,7 @@ pub(super) unsafe fn winner_search<V: Lanes16>(
     let stashed = groups * lanes <= MAX_STASHED;
     // SAFETY: every pointer below stays inside colsum (columns < out.len() + 2 radius, dp lanes
     // each), near (2 dp lanes, read from dp - k with k < dp) or the stash (lanes -1 ..= dp from
-    // its guard, used when dp <= MAX_STASHED); the instruction set is there.
+    // its guard, used when the dp lanes fit MAX_STASHED); the instruction set is there.
     unsafe {
         let mask = V::load(pad.as_ptr());
         for g in 0..groups {
