@@ -318,12 +318,12 @@ mod tests {
                 if state.is_multiple_of(5) { f32::NAN } else { ((state >> 8) % 4) as f32 * 0.75 }
             })
             .collect();
-        let runs = |out: &BandRuns| out.runs.iter().map(|r| (r.y, r.x0, r.x1)).collect::<Vec<_>>();
         let mut baseline = BandRuns::default();
         band_runs(&d, 0, w, 1.0, &mut baseline);
         assert!(baseline.runs.len() > 100);
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
+            let runs = |out: &BandRuns| out.runs.iter().map(|r| (r.y, r.x0, r.x1)).collect::<Vec<_>>();
             let mut built = BandRuns::default();
             // SAFETY: AVX2 is available (checked above).
             unsafe { band_runs_avx2(&d, 0, w, 1.0, &mut built) };

@@ -763,8 +763,11 @@ pub(super) unsafe fn winner_search<V: Lanes16>(
                 let by_mask = match shape.uniqueness_threshold(r.cost) {
                     Some(threshold) => {
                         let threshold = V::splat(threshold.min(super::U16_MAX_COST) as u16);
-                        let near = (3u64 << k) | ((1u64 << k) >> 1);
-                        V::at_most_bits(groups, masked, threshold).map(|bits| bits & !near == 0)
+                        let bit = |lane: usize| 1u64.checked_shl(lane as u32).unwrap_or(0);
+                        V::at_most_bits(groups, masked, threshold).map(|bits| {
+                            let near = bit(k) | bit(k + 1) | (bit(k) >> 1);
+                            bits & !near == 0
+                        })
                     }
                     None => Some(true),
                 };
