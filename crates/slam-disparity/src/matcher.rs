@@ -233,10 +233,9 @@ impl Matcher {
                 _ => 31,
             };
             if matches!(p.prefilter, Prefilter::XSobel { .. }) {
-                // The left response is already there: only its magnitude is needed.
+                // The left response is already there: only its magnitude is needed (one pass).
                 self.texture.clear();
-                self.texture.extend_from_slice(&self.left_pre);
-                prefilter::shifted_to_magnitude(cap, &mut self.texture);
+                self.texture.extend(self.left_pre.iter().map(|&v| v.abs_diff(cap)));
             } else {
                 prefilter::texture_magnitude(left, cap, &mut self.texture);
             }
