@@ -3,6 +3,8 @@
 use rayon::prelude::*;
 
 use crate::input::GrayView;
+#[cfg(target_arch = "x86_64")]
+use crate::kernel::SimdPath;
 
 /// Clipped horizontal Sobel response shifted to `[0, 2 cap]`; image borders are replicated.
 pub fn xsobel_clipped(src: &GrayView<'_>, cap: u8, dst: &mut Vec<u8>) {
@@ -12,21 +14,19 @@ pub fn xsobel_clipped(src: &GrayView<'_>, cap: u8, dst: &mut Vec<u8>) {
     if w == 0 || h == 0 {
         return;
     }
+    #[cfg(target_arch = "x86_64")]
+    let path = SimdPath::detect();
     dst.par_chunks_mut(w).enumerate().for_each(|(y, out)| {
         let up = src.row(y.saturating_sub(1));
         let mid = src.row(y);
         let down = src.row((y + 1).min(h - 1));
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx512bw") {
-            // SAFETY: AVX-512 BW is available (checked above).
-            unsafe { xsobel_row_avx512(up, mid, down, cap, out) };
-            return;
-        }
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: AVX2 is available (checked above).
-            unsafe { xsobel_row_avx2(up, mid, down, cap, out) };
-            return;
+        match path {
+            // SAFETY: `detect` only returns a path whose instruction set is available.
+            SimdPath::Avx512 => return unsafe { xsobel_row_avx512(up, mid, down, cap, out) },
+            // SAFETY: as above.
+            SimdPath::Avx2 => return unsafe { xsobel_row_avx2(up, mid, down, cap, out) },
+            _ => {}
         }
         xsobel_row(up, mid, down, cap, out);
     });

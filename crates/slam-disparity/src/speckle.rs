@@ -10,6 +10,9 @@ use std::ops::Range;
 
 use rayon::prelude::*;
 
+#[cfg(target_arch = "x86_64")]
+use crate::kernel::SimdPath;
+
 /// One horizontal run of connected valid pixels: columns `x0..x1` of row `y`.
 #[derive(Debug, Clone, Copy)]
 struct Run {
@@ -206,9 +209,11 @@ pub fn filter_speckles(
     let SpeckleScratch { bands, parent, size } = scratch;
     bands.resize_with(n_bands, BandRuns::default);
     let bands = &mut bands[..n_bands];
+    #[cfg(target_arch = "x86_64")]
+    let avx2 = SimdPath::Avx2.is_available();
     bands.par_iter_mut().zip(image.par_chunks(band_rows * width)).enumerate().for_each(|(b, (out, rows))| {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
+        if avx2 {
             // SAFETY: AVX2 is available (checked above).
             unsafe { band_runs_avx2(rows, b * band_rows, width, max_diff_px, out) };
             return;
@@ -322,7 +327,7 @@ mod tests {
         band_runs(&d, 0, w, 1.0, &mut baseline);
         assert!(baseline.runs.len() > 100);
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
+        if SimdPath::Avx2.is_available() {
             let runs = |out: &BandRuns| out.runs.iter().map(|r| (r.y, r.x0, r.x1)).collect::<Vec<_>>();
             let mut built = BandRuns::default();
             // SAFETY: AVX2 is available (checked above).

@@ -760,29 +760,25 @@ pub(super) unsafe fn winner_search<V: Lanes16>(
                 // best cost but not the winner's lane, so it does not wait for it), the winner's
                 // three cleared (`k < 64` there). Otherwise: the cheapest lane outside
                 // k - 1 ..= k + 1 (0xFFFF: none) against the threshold.
-                let by_mask = match shape.uniqueness_threshold(r.cost) {
-                    Some(threshold) => {
-                        let threshold = V::splat(threshold.min(super::U16_MAX_COST) as u16);
-                        let bit = |lane: usize| 1u64.checked_shl(lane as u32).unwrap_or(0);
-                        V::at_most_bits(groups, masked, threshold).map(|bits| {
-                            let near = bit(k) | bit(k + 1) | (bit(k) >> 1);
-                            bits & !near == 0
-                        })
-                    }
-                    None => Some(true),
-                };
-                r.unique = match by_mask {
-                    Some(unique) => unique,
-                    None => {
-                        let hide = near.as_ptr().add(dp - k);
-                        let mut far = V::splat(u16::MAX);
-                        for g in 0..groups {
-                            far = V::min(far, V::or(masked(g), V::load(hide.add(g * lanes))));
+                // No threshold (a zero best cost): nothing is below it.
+                if let Some(threshold) = shape.uniqueness_threshold(r.cost) {
+                    let splat = V::splat(threshold.min(super::U16_MAX_COST) as u16);
+                    r.unique = match V::at_most_bits(groups, masked, splat) {
+                        Some(bits) => {
+                            let bit = |lane: usize| 1u64.checked_shl(lane as u32).unwrap_or(0);
+                            bits & !(bit(k) | bit(k + 1) | (bit(k) >> 1)) == 0
                         }
-                        let runner_up = u32::from(V::horizontal_min(far));
-                        shape.is_unique(r.cost, if runner_up == 0xFFFF { u32::MAX } else { runner_up })
-                    }
-                };
+                        None => {
+                            let hide = near.as_ptr().add(dp - k);
+                            let mut far = V::splat(u16::MAX);
+                            for g in 0..groups {
+                                far = V::min(far, V::or(masked(g), V::load(hide.add(g * lanes))));
+                            }
+                            let runner_up = u32::from(V::horizontal_min(far));
+                            shape.is_unique(r.cost, if runner_up == 0xFFFF { u32::MAX } else { runner_up })
+                        }
+                    };
+                }
             }
             out.set(i, r);
         }
