@@ -154,6 +154,23 @@ impl WtaRow {
         self.len() == 0
     }
 
+    /// Sets the winning lane, uniqueness and cost of output `i`, not its neighbours' costs (ignored
+    /// beyond the row).
+    #[inline(always)]
+    pub fn set_winner(&mut self, i: usize, k: u16, unique: bool, cost: u32) {
+        if let (Some(kk), Some(u), Some(c)) = (self.k.get_mut(i), self.unique.get_mut(i), self.cost.get_mut(i)) {
+            (*kk, *u, *c) = (k, unique, cost);
+        }
+    }
+
+    /// Sets the neighbour costs of output `i` (ignored beyond the row).
+    #[inline(always)]
+    pub fn set_neighbours(&mut self, i: usize, cost_prev_lane: u32, cost_next_lane: u32) {
+        if let (Some(p), Some(n)) = (self.cost_prev_lane.get_mut(i), self.cost_next_lane.get_mut(i)) {
+            (*p, *n) = (cost_prev_lane, cost_next_lane);
+        }
+    }
+
     /// Stores output `i` (ignored beyond [`Self::len`]).
     #[inline(always)]
     pub fn set(&mut self, i: usize, r: WtaResult) {
@@ -522,6 +539,38 @@ mod tests {
                     );
                     assert_eq!(fused, two_steps, "{path:?} sums, {d_count} disparities, values <= {max_value}");
                     assert_eq!(got, want, "{path:?} winners, {d_count} disparities, values <= {max_value}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn rows_of_any_length_match_scalar_on_every_path() {
+        // The SIMD winner searches read each winner's neighbours a few outputs after it: rows
+        // shorter and longer than that delay, with skipped outputs, must give the scalar winners,
+        // neighbour costs included; 300 disparities take the paths without the copy.
+        let radius = 2;
+        for d_count in [9usize, 64, 80, 300] {
+            let shape = RowShape::new(d_count, radius, 15);
+            for outputs in (1..=12).chain([37]) {
+                let n = outputs + 2 * radius;
+                let mut colsum = vec![0u16; n * shape.dp];
+                for y in 0..2 * radius + 1 {
+                    let (l, r) = (bytes(n, 255, 3 + y as u64), bytes(n + shape.dp, 255, 59 + y as u64));
+                    update_colsums(SimdPath::Scalar, &mut colsum, shape.dp, &l, &r, None, 255);
+                }
+                let max_cost = 255 * (2 * radius as u32 + 1).pow(2);
+                for eval in [Vec::new(), (0..outputs).map(|i| i % 3 != 1).collect::<Vec<bool>>()] {
+                    let (mut sums, mut sums16) = (Vec::new(), Vec::new());
+                    let mut want = WtaRow::default();
+                    want.reset(outputs);
+                    row_wta(SimdPath::Scalar, shape, &colsum, max_cost, &mut sums, &mut sums16, &mut want, &eval);
+                    for path in SimdPath::available() {
+                        let mut got = WtaRow::default();
+                        got.reset(outputs);
+                        row_wta(path, shape, &colsum, max_cost, &mut sums, &mut sums16, &mut got, &eval);
+                        assert_eq!(got, want, "{path:?}, {d_count} disparities, {outputs} outputs");
+                    }
                 }
             }
         }

@@ -2,6 +2,7 @@
 //! and AVX-512 share ([`winner_search`] over [`Lanes16`]).
 
 use std::arch::x86_64::*;
+use std::mem::MaybeUninit;
 
 use super::{LANES, RowShape, WtaResult, WtaRow, finish_u16};
 
@@ -671,11 +672,20 @@ impl<V: ByteDeltas, const BYTE_DELTAS: bool> ColumnFeed<V> for UpdatedColumns<'_
     }
 }
 
-/// Lanes before and after the winner search's copy of the window sums (one vector of the widest
-/// path, so that the copy stays aligned to the vectors).
+/// Lanes before and after each of the winner search's copies of the window sums (one vector of
+/// the widest path, so that the copies stay aligned to the vectors).
 const STASH_GUARD: usize = 32;
 /// Most lanes the winner search copies to read the winner's neighbours.
 const MAX_STASHED: usize = 256;
+/// Copies of the window sums the winner search keeps: the neighbours of an output's winner are
+/// read `STASH_SLOTS - 1` outputs later, when its lane and its copy are long known, so that the
+/// reads never wait on the winner search in flight.
+const STASH_SLOTS: usize = 8;
+
+/// The winner search's copies of the window sums: `STASH_SLOTS` slots of lanes, each after a
+/// guard of `STASH_GUARD` lanes (one more guard after the last), aligned to 64 bytes.
+#[repr(C, align(64))]
+struct Stash([u16; STASH_GUARD + STASH_SLOTS * (STASH_GUARD + MAX_STASHED)]);
 
 /// The sliding-window winner search on vectors of `V::LANES` u16 lanes (AVX2, AVX-512): window
 /// sums in `acc` (`shape.dp / V::LANES` vectors, padding lanes in the last one only), the
@@ -704,9 +714,37 @@ pub(super) unsafe fn winner_search<V: Lanes16>(
         }
     }
     // Up to MAX_STASHED lanes, the winner's neighbours are read from a copy of the lanes with a
-    // guard lane on each side.
-    let mut stash = [u16::MAX; 2 * STASH_GUARD + MAX_STASHED];
+    // 0xFFFF lane on each side, STASH_SLOTS - 1 outputs later (`pending`: the winner lane of each
+    // slot, u16::MAX for none). Only those guard lanes are set up front: a slot's lanes are
+    // written before its lane is pending.
+    let mut stash = MaybeUninit::<Stash>::uninit();
+    let base = stash.as_mut_ptr() as *mut u16;
     let stashed = groups * lanes <= MAX_STASHED;
+    let stride = STASH_GUARD + groups * lanes;
+    // Output i's slot: the index of its lane 0.
+    let slot_of = |i: usize| STASH_GUARD + (i % STASH_SLOTS) * stride;
+    if stashed {
+        for slot in 0..STASH_SLOTS {
+            // SAFETY: lanes -1 and dp of a slot lie inside the stash (dp <= MAX_STASHED).
+            unsafe {
+                base.add(slot_of(slot) - 1).write(u16::MAX);
+                base.add(slot_of(slot) + groups * lanes).write(u16::MAX);
+            }
+        }
+    }
+    let mut pending = [u16::MAX; STASH_SLOTS];
+    // The neighbours of output j's winner from its copy (0xFFFF, no neighbour: u32::MAX).
+    let read_neighbours = |pending: &[u16; STASH_SLOTS], out: &mut WtaRow, j: usize| {
+        let k = pending[j % STASH_SLOTS];
+        if k != u16::MAX {
+            let at = slot_of(j) + usize::from(k);
+            let outside_as_max = |c: u16| if c == u16::MAX { u32::MAX } else { u32::from(c) };
+            // SAFETY: a pending lane k < dp of a slot whose lanes were written: at - 1 and at + 1
+            // are such lanes or its guard lanes, inside the stash.
+            let (prev, next) = unsafe { (base.add(at - 1).read(), base.add(at + 1).read()) };
+            out.set_neighbours(j, outside_as_max(prev), outside_as_max(next));
+        }
+    };
     // SAFETY: every pointer below stays inside colsum (columns < out.len() + 2 radius, dp lanes
     // each), near (2 dp lanes, read from dp - k with k < dp) or the stash (lanes -1 ..= dp from
     // its guard, used when the dp lanes fit MAX_STASHED); the instruction set is there.
@@ -722,8 +760,12 @@ pub(super) unsafe fn winner_search<V: Lanes16>(
             if i > 0 {
                 feed.slide(i + w - 1, i - 1, &mut acc);
             }
+            if stashed && i + 1 >= STASH_SLOTS {
+                read_neighbours(&pending, out, i + 1 - STASH_SLOTS);
+            }
             if !super::evaluates(eval, i) {
                 out.set(i, WtaResult::SKIPPED);
+                pending[i % STASH_SLOTS] = u16::MAX;
                 continue;
             }
             // The last group's padding lanes never win.
@@ -738,19 +780,13 @@ pub(super) unsafe fn winner_search<V: Lanes16>(
             let k = V::first_equal(groups, masked, best);
             let mut r = if stashed {
                 // The masked lanes between the guards: the neighbours of any k are two plain
-                // loads, 0xFFFF (no neighbour) at both ends and in the padding lanes.
-                let lanes_at = stash.as_mut_ptr().add(STASH_GUARD);
+                // loads, 0xFFFF (no neighbour) at both ends and in the padding lanes, made later.
+                let lanes_at = base.add(slot_of(i));
                 for g in 0..groups {
                     V::store(lanes_at.add(g * lanes), masked(g));
                 }
-                let outside_as_max = |c: u16| if c == u16::MAX { u32::MAX } else { u32::from(c) };
-                WtaResult {
-                    k: k as u16,
-                    unique: true,
-                    cost: u32::from(best_cost),
-                    cost_prev_lane: outside_as_max(*lanes_at.add(k).sub(1)),
-                    cost_next_lane: outside_as_max(*lanes_at.add(k + 1)),
-                }
+                pending[i % STASH_SLOTS] = k as u16;
+                WtaResult { k: k as u16, unique: true, cost: u32::from(best_cost), ..WtaResult::SKIPPED }
             } else {
                 acc.with_lanes(|costs| finish_u16(shape, costs, k))
             };
@@ -765,8 +801,9 @@ pub(super) unsafe fn winner_search<V: Lanes16>(
                     let splat = V::splat(threshold.min(super::U16_MAX_COST) as u16);
                     r.unique = match V::at_most_bits(groups, masked, splat) {
                         Some(bits) => {
-                            let bit = |lane: usize| 1u64.checked_shl(lane as u32).unwrap_or(0);
-                            bits & !(bit(k) | bit(k + 1) | (bit(k) >> 1)) == 0
+                            // Lanes k - 1 ..= k + 1 (k < 64 here; the bits past lane 63 fall off).
+                            let k = k as u32 & 63;
+                            bits & !((3u64 << k) | ((1u64 << k) >> 1)) == 0
                         }
                         None => {
                             let hide = near.as_ptr().add(dp - k);
@@ -780,7 +817,17 @@ pub(super) unsafe fn winner_search<V: Lanes16>(
                     };
                 }
             }
-            out.set(i, r);
+            if stashed {
+                // Its neighbours come later, from the copy.
+                out.set_winner(i, r.k, r.unique, r.cost);
+            } else {
+                out.set(i, r);
+            }
+        }
+        if stashed {
+            for j in out.len().saturating_sub(STASH_SLOTS - 1)..out.len() {
+                read_neighbours(&pending, out, j);
+            }
         }
     }
 }
