@@ -639,16 +639,15 @@ fn finish_winners(job: FinishRow<'_>) {
             // Whole pixels apart: |j - i| <= tolerance is |j - i| <= floor(tolerance), in integers
             // (never true for a negative or NaN tolerance).
             let tolerance = if tolerance >= 0.0 { tolerance.min(1e9) as i32 } else { -1 };
-            valid.resize(wta.len(), false);
             // The winner of each output's right pixel, in place of the pixel (u32::MAX: none, as
             // u64::MAX has all ones below bit 32); then the check, vectorised.
             for slot in left_slot.iter_mut() {
                 *slot = right_key.get(*slot as usize).map_or(u32::MAX, |&key| key as u32);
             }
-            for ((v, (i, &j)), &unique) in valid.iter_mut().zip(left_slot.iter().enumerate()).zip(&wta.unique) {
+            valid.extend(left_slot.iter().enumerate().zip(&wta.unique).map(|((i, &j), &unique)| {
                 let j = j as i32;
-                *v = unique & (j != -1) & ((i as i32 - j).abs() <= tolerance);
-            }
+                unique & (j != -1) & ((i as i32 - j).abs() <= tolerance)
+            }));
         }
         None => valid.extend_from_slice(&wta.unique),
     }
