@@ -5,6 +5,8 @@
 
 use nalgebra::{Matrix3, Point3, Vector3};
 
+use crate::neighbourhoods::{MAX_LISTED, Neighbourhoods};
+
 /// Eigenvalue given to the normal direction of a regularised covariance (the two tangent
 /// directions get 1): the plane-to-plane model of generalised ICP.
 pub const GICP_EPSILON: f32 = 1e-3;
@@ -15,10 +17,43 @@ pub const GICP_EPSILON: f32 = 1e-3;
 /// The neighbours come from slam-cloud's allocation-free k-NN tree walked in leaf order
 /// (about 1.5x faster here than kiddo's k-NN queries for k = 10).
 pub fn knn_covariances(points: &[Point3<f32>], k: usize) -> Vec<Matrix3<f32>> {
-    let Ok(knn) = slam_cloud::KnnTree::build(points) else { return vec![Matrix3::identity(); points.len()] };
-    knn.map_all(k, Matrix3::identity(), |_, nbrs| {
-        slam_cloud::normals::neighbourhood_stats(points, nbrs).map_or(Matrix3::identity(), |(_, c)| c.cast::<f32>())
-    })
+    knn_covariances_and_neighbourhoods(points, k, false).0
+}
+
+/// [`knn_covariances`] and, when `lists` is set and `k <= MAX_LISTED`, every point's
+/// [`Neighbourhoods`] list.
+pub fn knn_covariances_and_neighbourhoods(
+    points: &[Point3<f32>],
+    k: usize,
+    lists: bool,
+) -> (Vec<Matrix3<f32>>, Option<Neighbourhoods>) {
+    let Ok(knn) = slam_cloud::KnnTree::build(points) else { return (vec![Matrix3::identity(); points.len()], None) };
+    if !lists || k > MAX_LISTED {
+        let covs = knn.map_all(k, Matrix3::identity(), |_, nbrs| {
+            slam_cloud::normals::neighbourhood_stats(points, nbrs).map_or(Matrix3::identity(), |(_, c)| c.cast::<f32>())
+        });
+        return (covs, None);
+    }
+    let both = knn.map_all(k, (Matrix3::identity(), 0.0f32, [u32::MAX; MAX_LISTED]), |_, nbrs| {
+        let cov = slam_cloud::normals::neighbourhood_stats(points, nbrs)
+            .map_or(Matrix3::identity(), |(_, c)| c.cast::<f32>());
+        let mut list = [u32::MAX; MAX_LISTED];
+        for (slot, n) in list.iter_mut().zip(nbrs) {
+            *slot = n.index as u32;
+        }
+        // Fewer than k neighbours (never for k <= the cloud size): no reach.
+        let reach = if nbrs.len() == k { nbrs.iter().map(|n| n.distance_sq_m2).fold(0.0, f32::max) } else { 0.0 };
+        (cov, reach, list)
+    });
+    let mut hoods =
+        Neighbourhoods { k, indices: Vec::with_capacity(points.len() * k), reach_sq: Vec::with_capacity(points.len()) };
+    let mut covs = Vec::with_capacity(points.len());
+    for (cov, reach, list) in both {
+        covs.push(cov);
+        hoods.reach_sq.push(reach);
+        hoods.indices.extend_from_slice(&list[..k]);
+    }
+    (covs, Some(hoods))
 }
 
 /// Regularised covariance `V diag(1, 1, eps) V^T = I - (1 - eps) n n^T` and unit normal `n`

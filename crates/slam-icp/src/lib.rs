@@ -14,6 +14,7 @@ pub mod hsi;
 pub mod kdtree;
 pub mod kernel;
 pub mod linearise;
+pub mod neighbourhoods;
 pub mod prepare;
 pub mod register;
 pub mod settings;

@@ -1,10 +1,11 @@
 //! A cloud preprocessed once (downsampled, ordered, with normals, covariances, colour and
 //! kd-tree) and reused: the target of one registration is the source of the next.
 
-use crate::covariance::{knn_covariances, regularise};
+use crate::covariance::{knn_covariances_and_neighbourhoods, regularise};
 use crate::error::{Error, Result};
 use crate::hsi::hs_disk;
 use crate::kdtree::KdTree3;
+use crate::neighbourhoods::Neighbourhoods;
 use crate::settings::PrepareSettings;
 use nalgebra::{Matrix3, Point3, Vector3};
 use rayon::prelude::*;
@@ -27,14 +28,18 @@ pub struct Level {
     pub covariances: Option<Vec<Matrix3<f32>>>,
     /// HS-disk colour coordinates (see [`crate::hsi`]).
     pub hs: Option<Vec<[f32; 2]>>,
-    /// Kd-tree over `points`.
-    pub tree: KdTree3,
+    /// Kd-tree over `points` (built with [`PrepareSettings::target_search`]).
+    pub tree: Option<KdTree3>,
+    /// Every point's nearest neighbours (computed with normals or covariances): the registration
+    /// finds a moved sample's nearest point among the neighbours of its last one, without a tree
+    /// search, when it is near enough to that point for the list to hold the answer.
+    pub neighbourhoods: Option<Neighbourhoods>,
 }
 
 /// A preprocessed cloud: finest level first, then coarser pyramid levels.
 #[derive(Debug)]
 pub struct PreparedCloud {
-    levels: Vec<Level>,
+    pub(crate) levels: Vec<Level>,
 }
 
 fn check_lengths(cloud: &PointCloud, what: &'static str) -> Result<()> {
@@ -121,12 +126,12 @@ impl Level {
             return Err(Error::TooFewPoints { what, needed: MIN_POINTS, found: n });
         }
         let points = cloud.positions.clone();
-        let tree = KdTree3::build(&points)?;
+        let tree = if settings.target_search { Some(KdTree3::build(&points)?) } else { None };
         let need_geometry = settings.normals || settings.covariances;
-        let (normals, covariances) = if !need_geometry {
-            (None, None)
+        let (normals, covariances, neighbourhoods) = if !need_geometry {
+            (None, None, None)
         } else if let (Some(nm), Some(cv), false) = (&cloud.normals, &cloud.covariances, settings.covariances) {
-            (Some(nm.clone()), Some(cv.clone()))
+            (Some(nm.clone()), Some(cv.clone()), None)
         } else {
             if settings.neighbours_k < 3 {
                 return Err(Error::InvalidSettings(format!(
@@ -134,17 +139,18 @@ impl Level {
                     settings.neighbours_k
                 )));
             }
-            let raw = knn_covariances(&points, settings.neighbours_k.min(n));
+            let (raw, hoods) =
+                knn_covariances_and_neighbourhoods(&points, settings.neighbours_k.min(n), settings.target_search);
             let (covs, nrms): (Vec<_>, Vec<_>) = raw.par_iter().map(regularise).unzip();
             let normals = if settings.normals { Some(nrms) } else { None };
             let covariances = if settings.covariances { Some(covs) } else { None };
-            (normals, covariances)
+            (normals, covariances, hoods)
         };
         let hs = match (&cloud.colors, settings.colour) {
             (Some(c), true) => Some(c.par_iter().map(|rgb| hs_disk(*rgb)).collect()),
             _ => None,
         };
-        Ok(Self { voxel_m: voxel_m.max(0.0), points, normals, covariances, hs, tree })
+        Ok(Self { voxel_m: voxel_m.max(0.0), points, normals, covariances, hs, tree, neighbourhoods })
     }
 }
 

@@ -4,7 +4,9 @@ use crate::anderson::{Anderson, MAX_DEPTH, from_params, to_params};
 use crate::degeneracy::analyse;
 use crate::error::{Error, Result};
 use crate::hsi::hs_difference;
+use crate::kdtree::KdTree3;
 use crate::linearise::Normal;
+use crate::neighbourhoods::distance_sq;
 use crate::prepare::{Level, PreparedCloud};
 use crate::settings::{Method, PrepareSettings, RegistrationSettings};
 use crate::svd::PairMoments;
@@ -149,6 +151,7 @@ fn require<'a, T>(
 struct Inputs<'a> {
     src: &'a Level,
     tgt: &'a Level,
+    tgt_tree: &'a KdTree3,
     tgt_normals: Option<&'a [Vector3<f32>]>,
     src_normals: Option<&'a [Vector3<f32>]>,
     src_covs: Option<&'a [Matrix3<f32>]>,
@@ -159,9 +162,15 @@ struct Inputs<'a> {
 
 impl<'a> Inputs<'a> {
     fn new(src: &'a Level, tgt: &'a Level, s: &RegistrationSettings) -> Result<Self> {
+        let tgt_tree = tgt.tree.as_ref().ok_or(Error::MissingAttribute {
+            what: "target",
+            attribute: "kd-tree",
+            needed_by: "every registration (PrepareSettings::target_search)",
+        })?;
         let mut inputs = Inputs {
             src,
             tgt,
+            tgt_tree,
             tgt_normals: tgt.normals.as_deref(),
             src_normals: src.normals.as_deref(),
             src_covs: None,
@@ -239,7 +248,8 @@ fn iterate(
     let stride = s.sampling_stride;
     let src_pts = &inp.src.points;
     let tgt_pts = &inp.tgt.points;
-    let tree = &inp.tgt.tree;
+    let tree = inp.tgt_tree;
+    let hoods = inp.tgt.neighbourhoods.as_ref();
     let max_d2 = (max_corr_m * max_corr_m).min(f32::MAX as f64) as f32;
     let t32: Isometry3<f32> = nalgebra::convert(*t);
     let (src_hs, tgt_hs) = (inp.src_hs, inp.tgt_hs);
@@ -247,6 +257,8 @@ fn iterate(
     // Pass 1: nearest neighbours.
     ws.pairs.par_chunks_mut(CHUNK).zip(ws.stats.par_iter_mut()).enumerate().for_each(|(ci, (pairs, st))| {
         *st = ChunkStats::default();
+        // The neighbour found for the previous sample.
+        let mut last = NO_MATCH;
         for (j, pair) in pairs.iter_mut().enumerate() {
             let i = (ci * CHUNK + j) * stride;
             let Some(q) = src_pts.get(i) else {
@@ -254,11 +266,21 @@ fn iterate(
                 continue;
             };
             let moved = t32 * q;
-            let (idx, d2) = if approx {
-                tree.nearest_approx(&[moved.x, moved.y, moved.z])
-            } else {
-                tree.nearest(&[moved.x, moved.y, moved.z])
+            let query = [moved.x, moved.y, moved.z];
+            // Through the target's neighbour lists from the sample's last neighbour, or from the
+            // previous sample's (neighbouring samples have neighbouring neighbours), the nearer.
+            let hint = match (tgt_pts.get(pair.target as usize), tgt_pts.get(last as usize)) {
+                (Some(a), Some(b)) if distance_sq(&query, b) < distance_sq(&query, a) => last,
+                (Some(_), _) => pair.target,
+                _ => last,
             };
+            let kept = hoods.and_then(|h| h.nearest_from(tgt_pts, &query, hint));
+            let (idx, d2) = match kept {
+                Some(found) => found,
+                None if approx => tree.nearest_approx(&query),
+                None => tree.nearest(&query),
+            };
+            last = idx;
             if d2 > max_d2 {
                 pair.target = NO_MATCH;
                 st.energy += max_d2 as f64;
@@ -577,4 +599,45 @@ pub fn register_clouds(
 ) -> Result<Registration> {
     let (s, t) = prepare_pair(source, target, prepare, settings)?;
     register(&s, &t, initial_guess, settings)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Point3;
+
+    /// A smooth wavy surface of `n x n` points, 2 m across.
+    fn surface(n: usize) -> PointCloud {
+        let positions = (0..n * n)
+            .map(|i| {
+                let (x, y) = ((i % n) as f32 * 2.0 / n as f32 - 1.0, (i / n) as f32 * 2.0 / n as f32 - 1.0);
+                Point3::new(x, y, 0.3 * (2.0 * x).sin() * (3.0 * y).cos() + 0.2 * x * x)
+            })
+            .collect();
+        PointCloud { positions, ..PointCloud::default() }
+    }
+
+    #[test]
+    fn neighbour_lists_leave_every_registration_unchanged() {
+        // The lists only spare tree searches: the same pairs, so the same poses bit for bit.
+        let target_cloud = surface(60);
+        let truth = Isometry3::new(Vector3::new(0.03, -0.02, 0.01), Vector3::new(0.02, 0.03, -0.04));
+        let mut source_cloud = target_cloud.clone();
+        source_cloud.transform(&truth.inverse());
+        let prep = PrepareSettings { colour: false, ..PrepareSettings::default() };
+        let source = PreparedCloud::new(&source_cloud, &prep).unwrap();
+        let with_lists = PreparedCloud::new(&target_cloud, &prep).unwrap();
+        let mut without = PreparedCloud::new(&target_cloud, &prep).unwrap();
+        for level in &mut without.levels {
+            assert!(level.neighbourhoods.is_some());
+            level.neighbourhoods = None;
+        }
+        for method in [Method::PointToPointSvd, Method::PointToPointGaussNewton, Method::PointToPlane, Method::Gicp] {
+            let s = RegistrationSettings { method, ..RegistrationSettings::default() };
+            let a = register(&source, &with_lists, &Isometry3::identity(), &s).unwrap();
+            let b = register(&source, &without, &Isometry3::identity(), &s).unwrap();
+            assert_eq!(a.T_target_source, b.T_target_source, "{method:?}");
+            assert_eq!((a.iterations, a.inlier_count), (b.iterations, b.inlier_count), "{method:?}");
+        }
+    }
 }

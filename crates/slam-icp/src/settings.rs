@@ -19,6 +19,10 @@ pub struct PrepareSettings {
     pub pyramid_factors: Vec<f32>,
     /// Reorder points along a Morton (Z-order) curve: faster tree queries.
     pub morton_order: bool,
+    /// Build what the neighbour searches into a target read: its kd-tree and, with normals or
+    /// covariances, every point's neighbour list (see [`crate::neighbourhoods`]). A cloud used
+    /// only as a source goes without ([`PrepareSettings::for_source_of`]).
+    pub target_search: bool,
 }
 
 impl Default for PrepareSettings {
@@ -31,6 +35,7 @@ impl Default for PrepareSettings {
             colour: true,
             pyramid_factors: Vec::new(),
             morton_order: true,
+            target_search: true,
         }
     }
 }
@@ -39,14 +44,16 @@ impl PrepareSettings {
     /// These settings reduced to what a cloud used only as the source of `registration` must
     /// carry: a source needs normals only for normal rejection, covariances only for GICP and
     /// colours only for colour rejection or weighting (point-to-plane reads the target's
-    /// normals alone). For one-off registrations; a cloud that will later be a target (the
-    /// odometry's frames) keeps the full settings.
+    /// normals alone), and no source needs a kd-tree or neighbour lists. For one-off
+    /// registrations; a cloud that will later be a target (the odometry's frames) keeps the full
+    /// settings.
     pub fn for_source_of(&self, registration: &RegistrationSettings) -> Self {
         let colour_used = registration.rejection.colour_hs || registration.colour_weight_sigma.is_some();
         Self {
             normals: self.normals && registration.rejection.normal_max_angle_rad.is_some(),
             covariances: self.covariances && registration.method == Method::Gicp,
             colour: self.colour && colour_used,
+            target_search: false,
             ..self.clone()
         }
     }

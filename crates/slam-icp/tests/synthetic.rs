@@ -180,7 +180,7 @@ fn one_off_registration_prepares_only_what_the_source_is_read_for() {
         let s = fine_settings(method);
         let lean = prep.for_source_of(&s);
         // Point-to-plane reads the target's normals only; GICP both clouds' covariances.
-        assert!(!lean.normals && !lean.colour, "{method:?}: {lean:?}");
+        assert!(!lean.normals && !lean.colour && !lean.target_search, "{method:?}: {lean:?}");
         assert_eq!(lean.covariances, method == Method::Gicp, "{method:?}");
         let one_off = register_clouds(&source_cloud, &target_cloud, &Isometry3::identity(), &prep, &s).unwrap();
         let reused = register(&full_source, &target, &Isometry3::identity(), &s).unwrap();

@@ -147,6 +147,44 @@ fn kd_tree_nearest_matches_brute_force() {
 }
 
 #[test]
+fn neighbour_lists_give_the_exact_nearest_or_defer_to_the_tree() {
+    let cloud = bumpy_surface(50, 9);
+    let points = &cloud.positions;
+    let (_, lists) = slam_icp::covariance::knn_covariances_and_neighbourhoods(points, 10, true);
+    let lists = lists.expect("lists for k = 10");
+    let mut rng = ChaCha8Rng::seed_from_u64(10);
+    let (mut near_answered, mut near_asked) = (0, 0);
+    for round in 0..2000 {
+        // Queries near a point (as aligned samples are) and far from every point, from hints
+        // near and far.
+        let at = rng.random_range(0..points.len());
+        let spread = if round % 4 == 3 { 0.5 } else { 0.01 };
+        let jitter = Vector3::new(
+            rng.random_range(-spread..spread),
+            rng.random_range(-spread..spread),
+            rng.random_range(-spread..spread),
+        );
+        let q = points[at] + jitter;
+        let hint = if round % 2 == 0 { at } else { rng.random_range(0..points.len()) } as u32;
+        let query = [q.x, q.y, q.z];
+        let brute = points
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (slam_icp::neighbourhoods::distance_sq(&query, p), i))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .unwrap();
+        if let Some((idx, d2)) = lists.nearest_from(points, &query, hint) {
+            assert_eq!(d2, brute.0, "round {round}: the distance of the nearest point");
+            assert_eq!(idx as usize, brute.1, "round {round}: the nearest point");
+            near_answered += usize::from(spread < 0.1 && hint as usize == at);
+        }
+        near_asked += usize::from(spread < 0.1 && hint as usize == at);
+    }
+    // Not vacuous: queries near their hint's point are answered without the tree.
+    assert!(near_answered * 10 > near_asked * 9, "{near_answered} of {near_asked} near queries answered");
+}
+
+#[test]
 fn bad_input_gives_typed_errors() {
     let prep = PrepareSettings::default();
     let empty = PointCloud::default();

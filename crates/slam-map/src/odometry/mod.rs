@@ -570,6 +570,7 @@ impl StereoOdometry {
             colour: false,
             pyramid_factors: Vec::new(),
             morton_order: true,
+            target_search: true,
         }
     }
 

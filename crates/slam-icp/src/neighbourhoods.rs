@@ -1,0 +1,73 @@
+//! Nearest-neighbour search through the target's own neighbour lists: a query near a target
+//! point finds its nearest target point among that point's k nearest neighbours, without a tree
+//! search, whenever a distance test proves the list holds the answer.
+//!
+//! Why it is exact: let `p` be a target point whose list holds every target point within `R` of
+//! it (its k nearest, `R` the k-th distance), and `q` a query with `|q - p| = d`. Any target point
+//! nearer to `q` than `p` lies within `d` of `q`, so within `2d` of `p`; when `2d < R` it is in the
+//! list. The search starts at a hint (the sample's neighbour at the last iteration, or the
+//! previous sample's), steps to the nearest listed point while the test fails, and hands the
+//! query to the tree when the steps run out or stop getting nearer.
+
+use nalgebra::Point3;
+
+/// Most neighbours a list keeps per point.
+pub const MAX_LISTED: usize = 16;
+
+/// Share of a list's squared reach a query may use: a margin for the f32 rounding of distances
+/// between points within a few hundred metres of the origin.
+const REACH_SHARE: f32 = 0.998;
+
+/// Most steps from the hint before the query goes to the tree.
+const MAX_STEPS: usize = 4;
+
+/// Every point's k nearest neighbours (itself among them) and the squared distance of its
+/// farthest: every point of the cloud nearer than that is in its list.
+#[derive(Debug, Clone, Default)]
+pub struct Neighbourhoods {
+    /// Neighbours per point.
+    pub k: usize,
+    /// `k` indices per point, point after point.
+    pub indices: Vec<u32>,
+    /// Per point, the squared distance to its farthest listed neighbour (0: no list).
+    pub reach_sq: Vec<f32>,
+}
+
+/// Squared distance from `query` to `p`, summed as kiddo sums it, so that a pair found here has
+/// the distance a tree search reports.
+#[inline(always)]
+pub fn distance_sq(query: &[f32; 3], p: &Point3<f32>) -> f32 {
+    [query[0] - p.x, query[1] - p.y, query[2] - p.z].iter().fold(0.0f32, |a, &d| a + d * d)
+}
+
+impl Neighbourhoods {
+    /// The nearest of `points` (the cloud the lists were built on) to `query`, found from point
+    /// `hint` through the lists: `(index, squared distance)`, or `None` when the lists cannot
+    /// prove an answer (the caller searches the tree then).
+    #[inline]
+    pub fn nearest_from(&self, points: &[Point3<f32>], query: &[f32; 3], hint: u32) -> Option<(u32, f32)> {
+        let mut at = (hint, distance_sq(query, points.get(hint as usize)?));
+        for _ in 0..MAX_STEPS {
+            let i = at.0 as usize;
+            let list = self.indices.get(i * self.k..(i + 1) * self.k)?;
+            let proven = 4.0 * at.1 < self.reach_sq.get(i)? * REACH_SHARE;
+            let mut best = at;
+            for &m in list {
+                if let Some(p) = points.get(m as usize) {
+                    let d2 = distance_sq(query, p);
+                    if d2 < best.1 {
+                        best = (m, d2);
+                    }
+                }
+            }
+            if proven {
+                return Some(best);
+            }
+            if best.0 == at.0 {
+                return None;
+            }
+            at = best;
+        }
+        None
+    }
+}
