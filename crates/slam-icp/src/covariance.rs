@@ -5,7 +5,7 @@
 
 use nalgebra::{Matrix3, Point3, Vector3};
 
-use crate::neighbourhoods::{MAX_LISTED, Neighbourhoods};
+use crate::neighbourhoods::{MAX_LISTED, Neighbourhoods, listed};
 
 /// Eigenvalue given to the normal direction of a regularised covariance (the two tangent
 /// directions get 1): the plane-to-plane model of generalised ICP.
@@ -34,26 +34,13 @@ pub fn knn_covariances_and_neighbourhoods(
         });
         return (covs, None);
     }
-    let both = knn.map_all(k, (Matrix3::identity(), 0.0f32, [u32::MAX; MAX_LISTED]), |_, nbrs| {
+    let both = knn.map_all(k, (Matrix3::identity(), (0.0f32, [u32::MAX; MAX_LISTED])), |_, nbrs| {
         let cov = slam_cloud::normals::neighbourhood_stats(points, nbrs)
             .map_or(Matrix3::identity(), |(_, c)| c.cast::<f32>());
-        let mut list = [u32::MAX; MAX_LISTED];
-        for (slot, n) in list.iter_mut().zip(nbrs) {
-            *slot = n.index as u32;
-        }
-        // Fewer than k neighbours (never for k <= the cloud size): no reach.
-        let reach = if nbrs.len() == k { nbrs.iter().map(|n| n.distance_sq_m2).fold(0.0, f32::max) } else { 0.0 };
-        (cov, reach, list)
+        (cov, listed(nbrs, k))
     });
-    let mut hoods =
-        Neighbourhoods { k, indices: Vec::with_capacity(points.len() * k), reach_sq: Vec::with_capacity(points.len()) };
-    let mut covs = Vec::with_capacity(points.len());
-    for (cov, reach, list) in both {
-        covs.push(cov);
-        hoods.reach_sq.push(reach);
-        hoods.indices.extend_from_slice(&list[..k]);
-    }
-    (covs, Some(hoods))
+    let (covs, lists): (Vec<_>, Vec<_>) = both.into_iter().unzip();
+    (covs, Some(Neighbourhoods::collect(k, points.len(), lists)))
 }
 
 /// Regularised covariance `V diag(1, 1, eps) V^T = I - (1 - eps) n n^T` and unit normal `n`

@@ -41,6 +41,27 @@ pub fn distance_sq(query: &[f32; 3], p: &Point3<f32>) -> f32 {
 }
 
 impl Neighbourhoods {
+    /// The lists of `points` for `k` neighbours (`None` for `k` outside `2..=MAX_LISTED` or
+    /// fewer than `k` points), without the covariances (for targets that need no geometry).
+    pub fn of(points: &[Point3<f32>], k: usize) -> Option<Self> {
+        if !(2..=MAX_LISTED).contains(&k) || points.len() < k {
+            return None;
+        }
+        let knn = slam_cloud::KnnTree::build(points).ok()?;
+        let lists = knn.map_all(k, (0.0f32, [u32::MAX; MAX_LISTED]), |_, nbrs| listed(nbrs, k));
+        Some(Self::collect(k, points.len(), lists))
+    }
+
+    /// Lists from one `(reach, list)` per point, in point order.
+    pub(crate) fn collect(k: usize, n: usize, lists: impl IntoIterator<Item = (f32, [u32; MAX_LISTED])>) -> Self {
+        let mut hoods = Self { k, indices: Vec::with_capacity(n * k), reach_sq: Vec::with_capacity(n) };
+        for (reach, list) in lists {
+            hoods.reach_sq.push(reach);
+            hoods.indices.extend_from_slice(&list[..k.min(MAX_LISTED)]);
+        }
+        hoods
+    }
+
     /// The nearest of `points` (the cloud the lists were built on) to `query`, found from point
     /// `hint` through the lists: `(index, squared distance)`, or `None` when the lists cannot
     /// prove an answer (the caller searches the tree then).
@@ -70,4 +91,15 @@ impl Neighbourhoods {
         }
         None
     }
+}
+
+/// One point's list and squared reach from its `k` nearest neighbours `nbrs` (no reach when fewer
+/// were found).
+pub(crate) fn listed(nbrs: &[slam_cloud::Neighbour], k: usize) -> (f32, [u32; MAX_LISTED]) {
+    let mut list = [u32::MAX; MAX_LISTED];
+    for (slot, n) in list.iter_mut().zip(nbrs) {
+        *slot = n.index as u32;
+    }
+    let reach = if nbrs.len() == k { nbrs.iter().map(|n| n.distance_sq_m2).fold(0.0, f32::max) } else { 0.0 };
+    (reach, list)
 }

@@ -129,7 +129,8 @@ impl Level {
         let tree = if settings.target_search { Some(KdTree3::build(&points)?) } else { None };
         let need_geometry = settings.normals || settings.covariances;
         let (normals, covariances, neighbourhoods) = if !need_geometry {
-            (None, None, None)
+            let lists = if settings.target_search { Neighbourhoods::of(&points, settings.neighbours_k) } else { None };
+            (None, None, lists)
         } else if let (Some(nm), Some(cv), false) = (&cloud.normals, &cloud.covariances, settings.covariances) {
             (Some(nm.clone()), Some(cv.clone()), None)
         } else {
@@ -205,6 +206,19 @@ impl PreparedCloud {
             levels.push(Level::new(&coarse, reference * f, settings, what)?);
         }
         Ok(Self { levels })
+    }
+
+    /// Makes a cloud prepared without [`PrepareSettings::target_search`] usable as a target: builds
+    /// the kd-tree of every level that lacks one (no neighbour lists: its searches all go to the
+    /// tree). For a source that turns out to be needed as a target later (the odometry's
+    /// keyframes).
+    pub fn build_trees(&mut self) -> Result<()> {
+        for level in &mut self.levels {
+            if level.tree.is_none() {
+                level.tree = Some(KdTree3::build(&level.points)?);
+            }
+        }
+        Ok(())
     }
 
     /// The finest level.

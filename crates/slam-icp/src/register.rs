@@ -632,12 +632,36 @@ mod tests {
             assert!(level.neighbourhoods.is_some());
             level.neighbourhoods = None;
         }
-        for method in [Method::PointToPointSvd, Method::PointToPointGaussNewton, Method::PointToPlane, Method::Gicp] {
+        // A target without geometry (point-to-point) gets lists of its own.
+        let bare = PrepareSettings { normals: false, covariances: false, ..prep.clone() };
+        let bare_lists = PreparedCloud::new(&target_cloud, &bare).unwrap();
+        let mut bare_without = PreparedCloud::new(&target_cloud, &bare).unwrap();
+        for level in &mut bare_without.levels {
+            assert!(level.neighbourhoods.is_some() && level.normals.is_none());
+            level.neighbourhoods = None;
+        }
+        let point = [Method::PointToPointSvd, Method::PointToPointGaussNewton];
+        let all = [Method::PointToPointSvd, Method::PointToPointGaussNewton, Method::PointToPlane, Method::Gicp];
+        let cases =
+            all.map(|m| (m, &with_lists, &without)).into_iter().chain(point.map(|m| (m, &bare_lists, &bare_without)));
+        for (method, lists, none) in cases {
             let s = RegistrationSettings { method, ..RegistrationSettings::default() };
-            let a = register(&source, &with_lists, &Isometry3::identity(), &s).unwrap();
-            let b = register(&source, &without, &Isometry3::identity(), &s).unwrap();
+            let a = register(&source, lists, &Isometry3::identity(), &s).unwrap();
+            let b = register(&source, none, &Isometry3::identity(), &s).unwrap();
             assert_eq!(a.T_target_source, b.T_target_source, "{method:?}");
             assert_eq!((a.iterations, a.inlier_count), (b.iterations, b.inlier_count), "{method:?}");
         }
+        // A source prepared without trees cannot be a target until it gets them.
+        let lean = PrepareSettings { target_search: false, ..prep.clone() };
+        let mut late = PreparedCloud::new(&target_cloud, &lean).unwrap();
+        let s = RegistrationSettings::default();
+        assert!(matches!(
+            register(&source, &late, &Isometry3::identity(), &s),
+            Err(Error::MissingAttribute { attribute: "kd-tree", .. })
+        ));
+        late.build_trees().unwrap();
+        let a = register(&source, &late, &Isometry3::identity(), &s).unwrap();
+        let b = register(&source, &without, &Isometry3::identity(), &s).unwrap();
+        assert_eq!(a.T_target_source, b.T_target_source);
     }
 }

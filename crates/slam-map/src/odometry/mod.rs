@@ -535,6 +535,8 @@ impl StereoOdometry {
         if let Some(noise) = self.stereo_noise(voxel_m) {
             noise.annotate(&mut down, settings.neighbours_k)?;
         }
+        // A frame is a source; the few that become keyframes get their trees then.
+        settings.target_search = false;
         let prepared = PreparedCloud::new(&down, &keeping_geometry(&down, settings))?;
         Ok((down, prepared))
     }
@@ -895,6 +897,9 @@ impl StereoOdometry {
         registration: Option<&Registration>,
         voxel_m: f32,
     ) -> Result<bool> {
+        // A keyframe is the target of loop-closure checks.
+        let mut prepared = prepared;
+        prepared.build_trees()?;
         let node = self.graph.add_node(pose);
         if let (Some(reg), Some(prev)) = (registration, self.keyframes.last()) {
             let t_prev_cur = prev.T_world_keyframe.inverse() * pose;
