@@ -217,7 +217,9 @@ impl Matcher {
         let (lv, rv) = match p.prefilter {
             Prefilter::None => (*left, *right),
             Prefilter::XSobel { cap } => {
-                prefilter::xsobel_clipped(left, cap, &mut self.left_pre);
+                // With a texture threshold, the left response's magnitude is the texture measure.
+                let texture = (p.texture_threshold > 0).then_some(&mut self.texture);
+                prefilter::xsobel_clipped_with_magnitude(left, cap, &mut self.left_pre, texture);
                 prefilter::xsobel_clipped(right, cap, &mut self.right_pre);
                 (view(&self.left_pre, w, h), view(&self.right_pre, w, h))
             }
@@ -232,11 +234,8 @@ impl Matcher {
                 Prefilter::XSobel { cap } => cap,
                 _ => 31,
             };
-            if matches!(p.prefilter, Prefilter::XSobel { .. }) {
-                // The left response is already there: only its magnitude is needed (one pass).
-                self.texture.clear();
-                self.texture.extend(self.left_pre.iter().map(|&v| v.abs_diff(cap)));
-            } else {
+            if !matches!(p.prefilter, Prefilter::XSobel { .. }) {
+                // (With the x-Sobel prefilter the left pass above computed it.)
                 prefilter::texture_magnitude(left, cap, &mut self.texture);
             }
             Some(&self.texture[..])

@@ -8,28 +8,44 @@ use crate::kernel::SimdPath;
 
 /// Clipped horizontal Sobel response shifted to `[0, 2 cap]`; image borders are replicated.
 pub fn xsobel_clipped(src: &GrayView<'_>, cap: u8, dst: &mut Vec<u8>) {
+    xsobel_clipped_with_magnitude(src, cap, dst, None);
+}
+
+/// [`xsobel_clipped`], and with `magnitude` also its magnitude `|v - cap|` (the texture measure)
+/// from each row while it is at hand.
+pub fn xsobel_clipped_with_magnitude(src: &GrayView<'_>, cap: u8, dst: &mut Vec<u8>, magnitude: Option<&mut Vec<u8>>) {
     let (w, h) = (src.width as usize, src.height as usize);
-    dst.clear();
+    // Sized only: every pixel is written below.
     dst.resize(w * h, 0);
     if w == 0 || h == 0 {
+        if let Some(m) = magnitude {
+            m.clear();
+        }
         return;
     }
     #[cfg(target_arch = "x86_64")]
     let path = SimdPath::detect();
-    dst.par_chunks_mut(w).enumerate().for_each(|(y, out)| {
+    let row = |y: usize, out: &mut [u8], mag: &mut [u8]| {
         let up = src.row(y.saturating_sub(1));
         let mid = src.row(y);
         let down = src.row((y + 1).min(h - 1));
         #[cfg(target_arch = "x86_64")]
         match path {
             // SAFETY: `detect` only returns a path whose instruction set is available.
-            SimdPath::Avx512 => return unsafe { xsobel_row_avx512(up, mid, down, cap, out) },
+            SimdPath::Avx512 => return unsafe { xsobel_row_avx512(up, mid, down, cap, out, mag) },
             // SAFETY: as above.
-            SimdPath::Avx2 => return unsafe { xsobel_row_avx2(up, mid, down, cap, out) },
+            SimdPath::Avx2 => return unsafe { xsobel_row_avx2(up, mid, down, cap, out, mag) },
             _ => {}
         }
-        xsobel_row(up, mid, down, cap, out);
-    });
+        xsobel_row(up, mid, down, cap, out, mag);
+    };
+    match magnitude {
+        Some(m) => {
+            m.resize(w * h, 0);
+            dst.par_chunks_mut(w).zip(m.par_chunks_mut(w)).enumerate().for_each(|(y, (out, mag))| row(y, out, mag));
+        }
+        None => dst.par_chunks_mut(w).enumerate().for_each(|(y, out)| row(y, out, &mut [])),
+    }
 }
 
 /// [`xsobel_row`] compiled for AVX2: 16 pixels per instruction instead of 8 (the same
@@ -39,8 +55,8 @@ pub fn xsobel_clipped(src: &GrayView<'_>, cap: u8, dst: &mut Vec<u8>) {
 /// AVX2 must be available.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn xsobel_row_avx2(up: &[u8], mid: &[u8], down: &[u8], cap: u8, out: &mut [u8]) {
-    xsobel_row(up, mid, down, cap, out);
+unsafe fn xsobel_row_avx2(up: &[u8], mid: &[u8], down: &[u8], cap: u8, out: &mut [u8], mag: &mut [u8]) {
+    xsobel_row(up, mid, down, cap, out, mag);
 }
 
 /// [`xsobel_row`] compiled for AVX-512 BW (32 pixels per instruction).
@@ -49,13 +65,23 @@ unsafe fn xsobel_row_avx2(up: &[u8], mid: &[u8], down: &[u8], cap: u8, out: &mut
 /// AVX-512 BW must be available.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512bw")]
-unsafe fn xsobel_row_avx512(up: &[u8], mid: &[u8], down: &[u8], cap: u8, out: &mut [u8]) {
-    xsobel_row(up, mid, down, cap, out);
+unsafe fn xsobel_row_avx512(up: &[u8], mid: &[u8], down: &[u8], cap: u8, out: &mut [u8], mag: &mut [u8]) {
+    xsobel_row(up, mid, down, cap, out, mag);
 }
 
-/// One row of [`xsobel_clipped`]; all slices have the row's width.
+/// One row of [`xsobel_clipped`] (all slices have the row's width), and its magnitude into `mag`
+/// (empty: none).
 #[inline(always)]
-fn xsobel_row(up: &[u8], mid: &[u8], down: &[u8], cap: u8, out: &mut [u8]) {
+fn xsobel_row(up: &[u8], mid: &[u8], down: &[u8], cap: u8, out: &mut [u8], mag: &mut [u8]) {
+    xsobel_response(up, mid, down, cap, out);
+    for (m, &v) in mag.iter_mut().zip(out.iter()) {
+        *m = v.abs_diff(cap);
+    }
+}
+
+/// The response part of [`xsobel_row`].
+#[inline(always)]
+fn xsobel_response(up: &[u8], mid: &[u8], down: &[u8], cap: u8, out: &mut [u8]) {
     let w = out.len();
     if up.len() < w || mid.len() < w || down.len() < w {
         return;
@@ -169,12 +195,14 @@ mod tests {
                 })
                 .collect();
             let view = GrayView { data: &data, width: w as u32, height: 4, stride: w };
-            let mut dispatched = Vec::new();
-            xsobel_clipped(&view, 31, &mut dispatched);
+            let (mut dispatched, mut magnitude) = (Vec::new(), Vec::new());
+            xsobel_clipped_with_magnitude(&view, 31, &mut dispatched, Some(&mut magnitude));
             for y in 0..4 {
                 let mut baseline = vec![0u8; w];
-                xsobel_row(view.row(y.max(1) - 1), view.row(y), view.row((y + 1).min(3)), 31, &mut baseline);
+                xsobel_row(view.row(y.max(1) - 1), view.row(y), view.row((y + 1).min(3)), 31, &mut baseline, &mut []);
                 assert_eq!(baseline, dispatched[y * w..(y + 1) * w], "width {w}, row {y}");
+                shifted_to_magnitude(31, &mut baseline);
+                assert_eq!(baseline, magnitude[y * w..(y + 1) * w], "magnitude, width {w}, row {y}");
             }
         }
     }
