@@ -30,9 +30,11 @@ pub struct Level {
     pub hs: Option<Vec<[f32; 2]>>,
     /// Kd-tree over `points` (built with [`PrepareSettings::target_search`]).
     pub tree: Option<KdTree3>,
-    /// Every point's nearest neighbours (computed with normals or covariances): the registration
-    /// finds a moved sample's nearest point among the neighbours of its last one, without a tree
-    /// search, when it is near enough to that point for the list to hold the answer.
+    /// Every point's nearest neighbours (built with [`PrepareSettings::target_search`], from the
+    /// k-NN of the normals or covariances, or from a k-NN of their own when there are none): the
+    /// registration finds a moved sample's nearest point among the neighbours of its last one,
+    /// without a tree search, when it is near enough to that point for the list to hold the
+    /// answer. Must describe `points` (as built here); other lists can give wrong pairs.
     pub neighbourhoods: Option<Neighbourhoods>,
 }
 
