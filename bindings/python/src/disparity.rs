@@ -52,6 +52,8 @@ fn params_from_args(
         speckle: speckle.map(|(max_size, max_diff_px)| SpeckleFilter { max_size, max_diff_px }),
         subpixel,
         output_step,
+        keep_cost: false,
+        keep_right_view: false,
     };
     params.validate().py()?;
     Ok(params)

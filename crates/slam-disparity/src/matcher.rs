@@ -164,17 +164,22 @@ impl Matcher {
     }
 
     /// Best SAD of every pixel of the last computed frame (row-major, `u32::MAX` where no match was
-    /// computed): a per-pixel cost, lower is more confident.
+    /// computed): a per-pixel cost, lower is more confident. Kept only with
+    /// [`MatcherParams::keep_cost`] (empty otherwise).
     pub fn last_cost(&self) -> &[u32] {
-        &self.cost
+        if self.params.keep_cost { &self.cost } else { &[] }
     }
 
     /// Disparity of the right view from the last frame: each right pixel takes the disparity of the
     /// lowest-cost left winner that passed the texture and uniqueness tests and maps onto it (NaN where
-    /// none does); this is what the left-right check compares with, and it is only computed with
-    /// that check on (all NaN otherwise).
+    /// none does); this is what the left-right check compares with. Kept only with the check on and
+    /// [`MatcherParams::keep_right_view`] (all NaN otherwise).
     pub fn last_right_disparity(&self) -> DisparityImage {
-        DisparityImage { width: self.last_size.0, height: self.last_size.1, data_px: self.right_disparity.clone() }
+        let (width, height) = self.last_size;
+        if !self.params.keep_right_view {
+            return DisparityImage::new_invalid(width, height);
+        }
+        DisparityImage { width, height, data_px: self.right_disparity.clone() }
     }
 
     fn geometry(&self, w: u32, h: u32) -> Result<Geometry> {
@@ -454,6 +459,7 @@ impl Band<'_> {
     ) {
         let g = self.geo;
         let step = self.params.output_step.max(1) as usize;
+        let (keep_cost, keep_right) = (self.params.keep_cost, self.params.keep_right_view);
         let right_written = self.params.lr_check_px.is_some();
         let rows = disp.chunks_mut(g.width).zip(cost.chunks_mut(g.width)).zip(rdisp.chunks_mut(g.width));
         for (y, ((d, c), rd)) in (y0..).zip(rows) {
@@ -462,10 +468,12 @@ impl Band<'_> {
             for part in unwritten {
                 if let (Some(d), Some(c)) = (d.get_mut(part.clone()), c.get_mut(part)) {
                     d.fill(f32::NAN);
-                    c.fill(u32::MAX);
+                    if keep_cost {
+                        c.fill(u32::MAX);
+                    }
                 }
             }
-            if !(row_computed && right_written) {
+            if keep_right && !(row_computed && right_written) {
                 rd.fill(f32::NAN);
             }
         }
@@ -597,8 +605,10 @@ fn finish_winners(job: FinishRow<'_>) {
         cost: c_out,
         right: r_row,
     } = job;
-    for (c, &v) in c_out.iter_mut().zip(&wta.cost) {
-        *c = v;
+    if p.keep_cost {
+        for (c, &v) in c_out.iter_mut().zip(&wta.cost) {
+            *c = v;
+        }
     }
     // Output i is pixel x = x_lo + i; lane k is disparity d = max_d - k, so its right pixel is
     // x - d = right_base + i + k (never negative: x_lo >= radius + max(max_d, 0)).
@@ -623,11 +633,13 @@ fn finish_winners(job: FinishRow<'_>) {
             }
         }
         // The winner j of right pixel xr has lane xr - right_base - j.
-        for (xr, (rv, &key)) in r_row.iter_mut().zip(right_key.iter()).enumerate() {
-            // In i32 (image widths are far below 2^31), which converts to f32 in one instruction.
-            let lane = xr as i32 - right_base as i32 - key as u32 as i32;
-            let d = (g.max_d - lane) as f32;
-            *rv = select_f32(key != u64::MAX, d, f32::NAN);
+        if p.keep_right_view {
+            for (xr, (rv, &key)) in r_row.iter_mut().zip(right_key.iter()).enumerate() {
+                // In i32 (image widths are far below 2^31), which converts to f32 in one instruction.
+                let lane = xr as i32 - right_base as i32 - key as u32 as i32;
+                let d = (g.max_d - lane) as f32;
+                *rv = select_f32(key != u64::MAX, d, f32::NAN);
+            }
         }
     }
     // Pass 2: left-right consistency. A left winner i and the right winner j of its right pixel

@@ -79,6 +79,12 @@ pub struct MatcherParams {
     /// fewer left pixels compete for each right pixel (a weaker left-right check) and speckle
     /// regions are measured on the k-spaced grid (`max_size` in pixels of that grid).
     pub output_step: u32,
+    /// Also keep every pixel's best SAD ([`crate::Matcher::last_cost`]); off, the matcher
+    /// writes the disparity only.
+    pub keep_cost: bool,
+    /// Also keep the right view's disparities ([`crate::Matcher::last_right_disparity`], with
+    /// the left-right check on); off, the check still runs, but its right map is not written out.
+    pub keep_right_view: bool,
 }
 
 impl Default for MatcherParams {
@@ -94,6 +100,8 @@ impl Default for MatcherParams {
             speckle: Some(SpeckleFilter { max_size: 100, max_diff_px: 2.0 }),
             subpixel: Subpixel::Equiangular,
             output_step: 1,
+            keep_cost: false,
+            keep_right_view: false,
         }
     }
 }

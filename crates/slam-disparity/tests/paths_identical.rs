@@ -11,6 +11,8 @@ fn bits(d: &DisparityImage) -> Vec<u32> {
 }
 
 fn check_all_paths(params: MatcherParams, left: &GrayImage, right: &GrayImage) {
+    // The cost and right-view outputs are compared too.
+    let params = MatcherParams { keep_cost: true, keep_right_view: true, ..params };
     let mut reference = Matcher::new(params).unwrap().with_path(SimdPath::Scalar);
     let want = reference.compute(left, right).unwrap();
     assert!(want.density() > 0.05, "test scene must produce matches, got {}", want.density());
@@ -139,8 +141,10 @@ fn reused_matcher_and_output_give_fresh_results() {
     // across sizes and settings must give exactly what fresh ones give.
     let (big_l, big_r) = shifted_pair(150, 70, 7, 5);
     let (small_l, small_r) = shifted_pair(90, 40, 4, 9);
-    let full = MatcherParams { num_disparities: 24, ..MatcherParams::default() };
-    for params in [full, MatcherParams { output_step: 2, ..full }, MatcherParams { lr_check_px: None, ..full }] {
+    let full =
+        MatcherParams { num_disparities: 24, keep_cost: true, keep_right_view: true, ..MatcherParams::default() };
+    let lean = MatcherParams { keep_cost: false, keep_right_view: false, ..full };
+    for params in [full, MatcherParams { output_step: 2, ..full }, MatcherParams { lr_check_px: None, ..full }, lean] {
         let mut reused = Matcher::new(params).unwrap();
         let mut out = DisparityImage::new_invalid(0, 0);
         out.data_px = vec![7.0; 150 * 70 + 13];
@@ -154,4 +158,24 @@ fn reused_matcher_and_output_give_fresh_results() {
             assert_eq!(bits(&reused.last_right_disparity()), bits(&fresh.last_right_disparity()));
         }
     }
+}
+
+#[test]
+fn cost_and_right_view_are_kept_only_when_asked_and_change_nothing_else() {
+    let (l, r) = shifted_pair(120, 60, 6, 21);
+    let lean = MatcherParams { num_disparities: 24, ..MatcherParams::default() };
+    assert!(!lean.keep_cost && !lean.keep_right_view, "off by default");
+    let kept = MatcherParams { keep_cost: true, keep_right_view: true, ..lean };
+    let (mut a, mut b) = (Matcher::new(lean).unwrap(), Matcher::new(kept).unwrap());
+    let (da, db) = (a.compute(&l, &r).unwrap(), b.compute(&l, &r).unwrap());
+    assert_eq!(bits(&da), bits(&db), "the extra outputs change the disparities");
+    assert!(a.last_cost().is_empty());
+    let right = a.last_right_disparity();
+    assert_eq!((right.width, right.height), (120, 60));
+    assert!(right.data_px.iter().all(|v| v.is_nan()));
+    // Kept, they hold real values: the costs of valid pixels and a right view about as dense.
+    assert_eq!(b.last_cost().len(), 120 * 60);
+    let valid_costs = db.data_px.iter().zip(b.last_cost()).filter(|(d, c)| d.is_finite() && **c < u32::MAX).count();
+    assert_eq!(valid_costs, db.data_px.iter().filter(|d| d.is_finite()).count());
+    assert!(b.last_right_disparity().density() > 0.5 * db.density());
 }
