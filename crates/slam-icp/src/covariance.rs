@@ -28,16 +28,14 @@ pub fn knn_covariances_and_neighbourhoods(
     lists: bool,
 ) -> (Vec<Matrix3<f32>>, Option<Neighbourhoods>) {
     let Ok(knn) = slam_cloud::KnnTree::build(points) else { return (vec![Matrix3::identity(); points.len()], None) };
+    let covariance = |nbrs: &[slam_cloud::Neighbour]| {
+        slam_cloud::normals::neighbourhood_stats(points, nbrs).map_or(Matrix3::identity(), |(_, c)| c.cast::<f32>())
+    };
     if !lists || k > MAX_LISTED {
-        let covs = knn.map_all(k, Matrix3::identity(), |_, nbrs| {
-            slam_cloud::normals::neighbourhood_stats(points, nbrs).map_or(Matrix3::identity(), |(_, c)| c.cast::<f32>())
-        });
-        return (covs, None);
+        return (knn.map_all(k, Matrix3::identity(), |_, nbrs| covariance(nbrs)), None);
     }
     let both = knn.map_all(k, (Matrix3::identity(), (0.0f32, [u32::MAX; MAX_LISTED])), |_, nbrs| {
-        let cov = slam_cloud::normals::neighbourhood_stats(points, nbrs)
-            .map_or(Matrix3::identity(), |(_, c)| c.cast::<f32>());
-        (cov, listed(nbrs, k))
+        (covariance(nbrs), listed(nbrs, k))
     });
     let (covs, lists): (Vec<_>, Vec<_>) = both.into_iter().unzip();
     (covs, Some(Neighbourhoods::collect(k, points.len(), lists)))

@@ -62,12 +62,13 @@ impl Neighbourhoods {
         hoods
     }
 
-    /// The nearest of `points` (the cloud the lists were built on) to `query`, found from point
-    /// `hint` through the lists: `(index, squared distance)`, or `None` when the lists cannot
-    /// prove an answer (the caller searches the tree then).
+    /// The nearest of `points` (the cloud the lists were built on) to `query`, found through the
+    /// lists from `start`, a point and its squared distance to `query` ([`distance_sq`]):
+    /// `(index, squared distance)`, or `None` when the lists cannot prove an answer (the caller
+    /// searches the tree then).
     #[inline]
-    pub fn nearest_from(&self, points: &[Point3<f32>], query: &[f32; 3], hint: u32) -> Option<(u32, f32)> {
-        let mut at = (hint, distance_sq(query, points.get(hint as usize)?));
+    pub fn nearest_from(&self, points: &[Point3<f32>], query: &[f32; 3], start: (u32, f32)) -> Option<(u32, f32)> {
+        let mut at = start;
         for _ in 0..MAX_STEPS {
             let i = at.0 as usize;
             let list = self.indices.get(i * self.k..(i + 1) * self.k)?;

@@ -269,12 +269,14 @@ fn iterate(
             let query = [moved.x, moved.y, moved.z];
             // Through the target's neighbour lists from the sample's last neighbour, or from the
             // previous sample's (neighbouring samples have neighbouring neighbours), the nearer.
-            let hint = match (tgt_pts.get(pair.target as usize), tgt_pts.get(last as usize)) {
-                (Some(a), Some(b)) if distance_sq(&query, b) < distance_sq(&query, a) => last,
-                (Some(_), _) => pair.target,
-                _ => last,
-            };
-            let kept = hoods.and_then(|h| h.nearest_from(tgt_pts, &query, hint));
+            let kept = hoods.and_then(|h| {
+                let at = |j: u32| Some((j, distance_sq(&query, tgt_pts.get(j as usize)?)));
+                let start = match (at(pair.target), at(last)) {
+                    (Some(own), Some(previous)) if previous.1 < own.1 => previous,
+                    (own, previous) => own.or(previous)?,
+                };
+                h.nearest_from(tgt_pts, &query, start)
+            });
             let (idx, d2) = match kept {
                 Some(found) => found,
                 None if approx => tree.nearest_approx(&query),

@@ -173,7 +173,8 @@ fn neighbour_lists_give_the_exact_nearest_or_defer_to_the_tree() {
             .map(|(i, p)| (slam_icp::neighbourhoods::distance_sq(&query, p), i))
             .min_by(|a, b| a.0.total_cmp(&b.0))
             .unwrap();
-        if let Some((idx, d2)) = lists.nearest_from(points, &query, hint) {
+        let start = (hint, slam_icp::neighbourhoods::distance_sq(&query, &points[hint as usize]));
+        if let Some((idx, d2)) = lists.nearest_from(points, &query, start) {
             assert_eq!(d2, brute.0, "round {round}: the distance of the nearest point");
             assert_eq!(idx as usize, brute.1, "round {round}: the nearest point");
             near_answered += usize::from(spread < 0.1 && hint as usize == at);

@@ -893,12 +893,11 @@ impl StereoOdometry {
         frame_index: usize,
         pose: Isometry3<f64>,
         cloud: PointCloud,
-        prepared: PreparedCloud,
+        mut prepared: PreparedCloud,
         registration: Option<&Registration>,
         voxel_m: f32,
     ) -> Result<bool> {
         // A keyframe is the target of loop-closure checks.
-        let mut prepared = prepared;
         prepared.build_trees()?;
         let node = self.graph.add_node(pose);
         if let (Some(reg), Some(prev)) = (registration, self.keyframes.last()) {
