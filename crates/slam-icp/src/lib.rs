@@ -15,6 +15,7 @@ pub mod kdtree;
 pub mod kernel;
 pub mod linearise;
 pub mod neighbourhoods;
+pub mod photometric;
 pub mod prepare;
 pub mod register;
 pub mod settings;

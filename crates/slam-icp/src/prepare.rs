@@ -6,6 +6,7 @@ use crate::error::{Error, Result};
 use crate::hsi::hs_disk;
 use crate::kdtree::KdTree3;
 use crate::neighbourhoods::Neighbourhoods;
+use crate::photometric;
 use crate::settings::PrepareSettings;
 use nalgebra::{Matrix3, Point3, Vector3};
 use rayon::prelude::*;
@@ -36,6 +37,11 @@ pub struct Level {
     /// without a tree search, when it is near enough to that point for the list to hold the
     /// answer. Must describe `points` (as built here); other lists can give wrong pairs.
     pub neighbourhoods: Option<Neighbourhoods>,
+    /// Intensities 0..1 (with [`PrepareSettings::photometric`] and colours).
+    pub intensity: Option<Vec<f32>>,
+    /// Intensity gradients along the surface (with [`PrepareSettings::photometric`], colours and
+    /// neighbour lists: a target's).
+    pub intensity_gradients: Option<Vec<Vector3<f32>>>,
 }
 
 /// A preprocessed cloud: finest level first, then coarser pyramid levels.
@@ -130,6 +136,11 @@ impl Level {
         let points = cloud.positions.clone();
         let tree = if settings.target_search { Some(KdTree3::build(&points)?) } else { None };
         let need_geometry = settings.normals || settings.covariances;
+        let intensity = match (&cloud.colors, settings.photometric) {
+            (Some(c), true) => Some(c.par_iter().map(|rgb| photometric::intensity(*rgb)).collect::<Vec<_>>()),
+            _ => None,
+        };
+        let mut intensity_gradients = None;
         let (normals, covariances, neighbourhoods) = if !need_geometry {
             let lists = if settings.target_search { Neighbourhoods::of(&points, settings.neighbours_k) } else { None };
             (None, None, lists)
@@ -145,6 +156,9 @@ impl Level {
             let (raw, hoods) =
                 knn_covariances_and_neighbourhoods(&points, settings.neighbours_k.min(n), settings.target_search);
             let (covs, nrms): (Vec<_>, Vec<_>) = raw.par_iter().map(regularise).unzip();
+            if let (Some(i), Some(h)) = (&intensity, &hoods) {
+                intensity_gradients = Some(photometric::intensity_gradients(&points, &nrms, i, h));
+            }
             let normals = if settings.normals { Some(nrms) } else { None };
             let covariances = if settings.covariances { Some(covs) } else { None };
             (normals, covariances, hoods)
@@ -153,7 +167,17 @@ impl Level {
             (Some(c), true) => Some(c.par_iter().map(|rgb| hs_disk(*rgb)).collect()),
             _ => None,
         };
-        Ok(Self { voxel_m: voxel_m.max(0.0), points, normals, covariances, hs, tree, neighbourhoods })
+        Ok(Self {
+            voxel_m: voxel_m.max(0.0),
+            points,
+            normals,
+            covariances,
+            hs,
+            tree,
+            neighbourhoods,
+            intensity,
+            intensity_gradients,
+        })
     }
 }
 
@@ -212,7 +236,7 @@ impl PreparedCloud {
 
     /// Makes a cloud prepared without [`PrepareSettings::target_search`] usable as a target: builds
     /// the kd-tree of every level that lacks one (no neighbour lists: its searches all go to the
-    /// tree). For a source that turns out to be needed as a target later (the odometry's
+    /// tree; and no intensity gradients, so it cannot be the target of a photometric term). For a source that turns out to be needed as a target later (the odometry's
     /// keyframes).
     pub fn build_trees(&mut self) -> Result<()> {
         for level in &mut self.levels {

@@ -7,6 +7,7 @@ use crate::hsi::hs_difference;
 use crate::kdtree::KdTree3;
 use crate::linearise::Normal;
 use crate::neighbourhoods::distance_sq;
+use crate::photometric::{PhotometricInputs, iteration_kernel};
 use crate::prepare::{Level, PreparedCloud};
 use crate::settings::{Method, PrepareSettings, RegistrationSettings};
 use crate::svd::PairMoments;
@@ -69,6 +70,8 @@ struct ChunkStats {
     hs_sum: f64,
     /// Sum over the samples of the squared neighbour distance capped at the gate.
     energy: f64,
+    /// Sum of the absolute intensity residuals of the matched pairs (photometric term).
+    photo_abs_sum: f64,
 }
 
 /// Reusable buffers of the registration loop (no allocation per iteration; reuse one
@@ -130,6 +133,13 @@ fn validate(settings: &RegistrationSettings) -> Result<()> {
     {
         return bad(format!("robust kernel scale = {c} must be positive"));
     }
+    for (name, v) in
+        [("photometric_weight", settings.photometric_weight), ("photometric_huber", settings.photometric_huber)]
+    {
+        if !(v.is_finite() && v >= 0.0) {
+            return bad(format!("{name} = {v} must be finite and >= 0"));
+        }
+    }
     if let Some(s) = settings.colour_weight_sigma
         && !(s.is_finite() && s > 0.0)
     {
@@ -158,6 +168,8 @@ struct Inputs<'a> {
     tgt_covs: Option<&'a [Matrix3<f32>]>,
     src_hs: Option<&'a [[f32; 2]]>,
     tgt_hs: Option<&'a [[f32; 2]]>,
+    /// Source intensities, target intensities and gradients (photometric term).
+    photometric: Option<PhotometricInputs<'a>>,
 }
 
 impl<'a> Inputs<'a> {
@@ -177,6 +189,7 @@ impl<'a> Inputs<'a> {
             tgt_covs: None,
             src_hs: None,
             tgt_hs: None,
+            photometric: None,
         };
         match s.method {
             Method::PointToPlane => {
@@ -191,6 +204,16 @@ impl<'a> Inputs<'a> {
         if s.rejection.colour_hs || s.colour_weight_sigma.is_some() {
             inputs.src_hs = Some(require(&src.hs, "source", "colors", "colour rejection/weighting")?);
             inputs.tgt_hs = Some(require(&tgt.hs, "target", "colors", "colour rejection/weighting")?);
+        }
+        if s.uses_photometric() {
+            let colours = "the photometric term (PrepareSettings::photometric, on a cloud with colours)";
+            let gradients = "the photometric term (a target prepared with photometric, normals or covariances and \
+                             target_search, from a cloud with colours)";
+            inputs.photometric = Some(PhotometricInputs {
+                source: require(&src.intensity, "source", "intensities", colours)?,
+                target: require(&tgt.intensity, "target", "intensities", colours)?,
+                gradients: require(&tgt.intensity_gradients, "target", "intensity gradients", gradients)?,
+            });
         }
         if s.rejection.normal_max_angle_rad.is_some() {
             inputs.src_normals = Some(require(&src.normals, "source", "normals", "normal rejection")?);
@@ -253,6 +276,7 @@ fn iterate(
     let max_d2 = (max_corr_m * max_corr_m).min(f32::MAX as f64) as f32;
     let t32: Isometry3<f32> = nalgebra::convert(*t);
     let (src_hs, tgt_hs) = (inp.src_hs, inp.tgt_hs);
+    let photometric = inp.photometric;
 
     // Pass 1: nearest neighbours.
     ws.pairs.par_chunks_mut(CHUNK).zip(ws.stats.par_iter_mut()).enumerate().for_each(|(ci, (pairs, st))| {
@@ -299,13 +323,20 @@ fn iterate(
                 pair.hs_diff = d;
                 st.hs_sum += d as f64;
             }
+            if let (Some(ph), Some(p)) = (photometric, tgt_pts.get(idx as usize))
+                && let Some((r, _)) = ph.residual(i, idx as usize, &(moved - p).cast::<f64>())
+            {
+                st.photo_abs_sum += r.abs();
+            }
             st.matched += 1;
         }
     });
     let mut matched = 0usize;
     let mut hs_sum = 0.0f64;
     let mut energy = 0.0f64;
+    let mut photo_abs = 0.0f64;
     for st in &ws.stats {
+        photo_abs += st.photo_abs_sum;
         matched += st.matched;
         hs_sum += st.hs_sum;
         energy += st.energy;
@@ -330,6 +361,8 @@ fn iterate(
     let kernel = s.kernel;
     let method = s.method;
     let tgt_normals = inp.tgt_normals;
+    let photometric_weight = s.photometric_weight;
+    let photometric_kernel = iteration_kernel(s.photometric_huber, photo_abs, matched);
 
     ws.limits = (d2_limit, hs_limit);
     ws.pose = *t;
@@ -389,6 +422,10 @@ fn iterate(
                     w *= kernel.weight(d2);
                     nrm.add_mahalanobis(&moved, &e, &m, w);
                 }
+            }
+            // Intensity along the target's surface: constrains sliding along textured planes.
+            if let Some((r, g)) = inp.photometric.and_then(|ph| ph.residual(i, ti, &e)) {
+                nrm.add_plane(&moved, &g, r, w * photometric_weight * photometric_kernel.weight(r * r));
             }
             if method == Method::PointToPointSvd {
                 info.add_point(&moved, &e, 1.0);

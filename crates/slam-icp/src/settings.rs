@@ -23,6 +23,9 @@ pub struct PrepareSettings {
     /// covariances, every point's neighbour list (see [`crate::neighbourhoods`]). A cloud used
     /// only as a source goes without ([`PrepareSettings::for_source_of`]).
     pub target_search: bool,
+    /// Keep each point's intensity and, on a target with normals or covariances, its intensity
+    /// gradient along the surface (needed by [`RegistrationSettings::photometric_weight`]).
+    pub photometric: bool,
 }
 
 impl Default for PrepareSettings {
@@ -36,6 +39,7 @@ impl Default for PrepareSettings {
             pyramid_factors: Vec::new(),
             morton_order: true,
             target_search: true,
+            photometric: false,
         }
     }
 }
@@ -53,6 +57,7 @@ impl PrepareSettings {
             normals: self.normals && registration.rejection.normal_max_angle_rad.is_some(),
             covariances: self.covariances && registration.method == Method::Gicp,
             colour: self.colour && colour_used,
+            photometric: self.photometric && registration.uses_photometric(),
             target_search: false,
             ..self.clone()
         }
@@ -136,6 +141,14 @@ pub struct RegistrationSettings {
     /// when it does not raise the nearest-neighbour energy. Point-to-plane and GICP ignore
     /// it: their Gauss-Newton steps converge in a few iterations, and it added some.
     pub anderson_depth: usize,
+    /// Weight of the photometric term of point-to-plane and GICP (see [`crate::photometric`]):
+    /// squared intensity residuals (intensity 0..1) count this many times a squared metre of
+    /// the geometric residual (`0`: off).
+    pub photometric_weight: f64,
+    /// Huber threshold of the photometric term's intensity residuals, as a multiple of their
+    /// spread in each iteration (`1.2533 x` their mean absolute value over the matched pairs,
+    /// the standard deviation were they Gaussian); `0`: plain least squares.
+    pub photometric_huber: f64,
 }
 
 impl Default for RegistrationSettings {
@@ -155,6 +168,8 @@ impl Default for RegistrationSettings {
             degenerate_ratio: 1e-3,
             min_fitness: 0.3,
             anderson_depth: 3,
+            photometric_weight: 0.0,
+            photometric_huber: 0.75,
         }
     }
 }
@@ -172,6 +187,11 @@ impl RegistrationSettings {
             anderson_depth: 0,
             ..Self::default()
         }
+    }
+
+    /// Whether these settings have a photometric term (a weight and a metric with surfaces).
+    pub fn uses_photometric(&self) -> bool {
+        self.photometric_weight > 0.0 && !self.method.is_point_to_point()
     }
 
     /// These settings with another method.

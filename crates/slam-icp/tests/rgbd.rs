@@ -41,19 +41,32 @@ fn cloud_from_depth_with(depth: &Path, colour: &Path, ([fx, fy, cx, cy], scale):
     PointCloud { positions, colors: Some(colors), ..PointCloud::default() }
 }
 
-/// Each method of the colour comparison, without and with HSI colour rejection (max
-/// correspondence 0.1 m).
-fn colour_variants() -> Vec<(Method, bool, RegistrationSettings)> {
+/// Each method of the colour comparison, without and with HSI colour rejection, and the
+/// surface methods with the photometric term (max correspondence 0.1 m): `(method, colour
+/// rejection, photometric, settings)`.
+fn colour_variants() -> Vec<(Method, bool, bool, RegistrationSettings)> {
     let base = RegistrationSettings { max_correspondence_m: 0.1, ..RegistrationSettings::default() };
-    [Method::PointToPointSvd, Method::PointToPlane, Method::Gicp]
+    let geometric = [Method::PointToPointSvd, Method::PointToPlane, Method::Gicp]
         .into_iter()
-        .flat_map(|method| [false, true].map(|colour_hs| (method, colour_hs)))
-        .map(|(method, colour_hs)| {
+        .flat_map(|method| [false, true].map(|colour_hs| (method, colour_hs, false)));
+    let photometric = [Method::PointToPlane, Method::Gicp].map(|method| (method, false, true));
+    geometric
+        .chain(photometric)
+        .map(|(method, colour_hs, photometric)| {
             let rejection = Rejection { colour_hs, ..Rejection::default() };
-            (method, colour_hs, RegistrationSettings { method, rejection, ..base.clone() })
+            let photometric_weight = if photometric { PHOTOMETRIC_WEIGHT } else { 0.0 };
+            (
+                method,
+                colour_hs,
+                photometric,
+                RegistrationSettings { method, rejection, photometric_weight, ..base.clone() },
+            )
         })
         .collect()
 }
+
+/// Weight of the photometric variants (the odometry's default).
+const PHOTOMETRIC_WEIGHT: f64 = 100.0;
 
 #[test]
 fn tum_pair_matches_ground_truth_relative_pose() {
@@ -62,17 +75,17 @@ fn tum_pair_matches_ground_truth_relative_pose() {
     let prev = cloud_from_depth(&dir.join("dep_prev.png"), &dir.join("img_prev.png"));
     let curr = cloud_from_depth(&dir.join("dep_curr.png"), &dir.join("img_curr.png"));
     let truth = read_pose(&dir.join("pose_prev.txt")).inverse() * read_pose(&dir.join("pose_curr.txt"));
-    let prep = PrepareSettings { voxel_m: Some(0.025), ..PrepareSettings::default() };
+    let prep = PrepareSettings { voxel_m: Some(0.025), photometric: true, ..PrepareSettings::default() };
     let target = PreparedCloud::new(&prev, &prep).unwrap();
     let source = PreparedCloud::new(&curr, &prep).unwrap();
     let (t0r, t0t) = pose_error(&Isometry3::identity(), &truth);
     eprintln!("identity error: {:.3} deg {:.4} m", t0r.to_degrees(), t0t);
     let mut results = Vec::new();
-    for (method, colour_hs, s) in colour_variants() {
+    for (method, colour_hs, photometric, s) in colour_variants() {
         let reg = register(&source, &target, &Isometry3::identity(), &s).unwrap();
         let (rot, trans) = pose_error(&reg.T_target_source, &truth);
         eprintln!(
-            "{:>8} colour_hs={colour_hs:<5}: {:.3} deg {:.4} m, {} it, fitness {:.3}",
+            "{:>8} colour_hs={colour_hs:<5} photometric={photometric:<5}: {:.3} deg {:.4} m, {} it, fitness {:.3}",
             method.name(),
             rot.to_degrees(),
             trans,
@@ -117,13 +130,13 @@ fn icl_nuim_pairs_with_and_without_colour_rejection() {
             cloud_from_depth_with(&dir.join(format!("depth/{i}.png")), &dir.join(format!("color/{i}.png")), ICL_NUIM)
         })
         .collect();
-    let prep = PrepareSettings { voxel_m: Some(0.025), ..PrepareSettings::default() };
+    let prep = PrepareSettings { voxel_m: Some(0.025), photometric: true, ..PrepareSettings::default() };
     let prepared: Vec<PreparedCloud> = clouds.iter().map(|c| PreparedCloud::new(c, &prep).unwrap()).collect();
     let offset = Isometry3::from_parts(
         Translation3::new(0.04 / 3f64.sqrt(), -0.04 / 3f64.sqrt(), 0.04 / 3f64.sqrt()),
         UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(1.0, 2.0, -2.0).normalize() * 4f64.to_radians()),
     );
-    for (method, colour_hs, s) in colour_variants() {
+    for (method, colour_hs, photometric, s) in colour_variants() {
         let mut worst = (0.0f64, 0.0f64);
         let mut line = String::new();
         for (i, j) in [(0, 1), (0, 3), (0, 4), (1, 3), (1, 4), (3, 4)] {
@@ -133,7 +146,7 @@ fn icl_nuim_pairs_with_and_without_colour_rejection() {
             line += &format!(" {}-{}: {:.2} deg {:.1} mm;", i + 1, j + 1, rot.to_degrees(), trans * 1e3);
             worst = (worst.0.max(rot.to_degrees()), worst.1.max(trans));
         }
-        eprintln!("{:>8} colour_hs={colour_hs:<5}:{line}", method.name());
+        eprintln!("{:>8} colour_hs={colour_hs:<5} photometric={photometric:<5}:{line}", method.name());
         if matches!(method, Method::PointToPlane | Method::Gicp) {
             // Every method ends 0.3-1.15 deg from this ground truth on the same pairs (to
             // within 0.05 deg of each other): the floor is the ground truth's. Bounds: half

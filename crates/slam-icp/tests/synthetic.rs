@@ -3,8 +3,8 @@
 
 mod common;
 
-use common::{bumpy_surface, planes, pose_error, random_transform};
-use nalgebra::Isometry3;
+use common::{bumpy_surface, painted_plane, planes, pose_error, random_transform};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use slam_icp::{
     Method, PrepareSettings, PreparedCloud, RegistrationSettings, Rejection, RobustKernel, register, register_clouds,
 };
@@ -199,4 +199,37 @@ fn one_off_registration_prepares_only_what_the_source_is_read_for() {
     assert!(lean.normals && lean.colour && !lean.covariances, "{lean:?}");
     let weighted = RegistrationSettings { colour_weight_sigma: Some(0.2), ..fine_settings(Method::Gicp) };
     assert!(prep.for_source_of(&weighted).colour);
+}
+
+#[test]
+fn the_photometric_term_holds_a_slide_along_a_textured_plane() {
+    // A flat painted wall shifted 5 cm and turned 2 deg within its own plane: the geometry
+    // cannot see the slide, the intensity gradients along the wall can.
+    let truth = Isometry3::from_parts(
+        Translation3::new(0.04, -0.03, 0.0),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 2f64.to_radians()),
+    );
+    let target_cloud = painted_plane(20_000, &Isometry3::identity(), 1);
+    let source_cloud = painted_plane(20_000, &truth.inverse(), 2);
+    let prep = PrepareSettings { voxel_m: Some(0.03), photometric: true, ..PrepareSettings::default() };
+    let target = PreparedCloud::new(&target_cloud, &prep).unwrap();
+    let source = PreparedCloud::new(&source_cloud, &prep).unwrap();
+    for method in [Method::PointToPlane, Method::Gicp] {
+        let geometric = fine_settings(method);
+        let photometric = RegistrationSettings { photometric_weight: 100.0, ..geometric.clone() };
+        let errors = [geometric, photometric].map(|s| {
+            let reg = register(&source, &target, &Isometry3::identity(), &s).unwrap();
+            pose_error(&reg.T_target_source, &truth)
+        });
+        let [(rot_g, trans_g), (rot_p, trans_p)] = errors;
+        eprintln!(
+            "{method:?}: geometry only {:.3} deg {:.1} mm, photometric {:.3} deg {:.2} mm",
+            rot_g.to_degrees(),
+            trans_g * 1e3,
+            rot_p.to_degrees(),
+            trans_p * 1e3
+        );
+        assert!(trans_g > 0.01, "{method:?}: the geometry alone should not find the slide ({trans_g} m)");
+        assert!(rot_p.to_degrees() < 0.02 && trans_p < 0.001, "{method:?}: {rot_p} rad {trans_p} m");
+    }
 }

@@ -9,6 +9,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use slam_cloud::PointCloud;
 use slam_icp::hsi::{hs_difference, hs_disk, hue_sat, rgb_to_hsi};
+use slam_icp::neighbourhoods::Neighbourhoods;
+use slam_icp::photometric::intensity_gradients;
 use slam_icp::svd::align_pairs;
 use slam_icp::{Error, KdTree3, Method, PrepareSettings, PreparedCloud, RegistrationSettings, register};
 
@@ -235,4 +237,58 @@ fn bad_input_gives_typed_errors() {
     let one = RegistrationSettings { max_iterations: 1, ..RegistrationSettings::default() };
     let reg = register(&p, &p, &random_transform(0.2, 0.2, 3), &one).unwrap();
     assert!(!reg.converged);
+}
+
+#[test]
+fn intensity_gradients_are_the_surface_part_of_a_linear_ramp() {
+    // Points on a tilted plane, intensity linear in space: each point's gradient must be the
+    // ramp's projection onto the plane (exact up to rounding, whatever the point layout).
+    let normal = Vector3::new(0.3f32, -0.2, 1.0).normalize();
+    let (u, v) = (normal.cross(&Vector3::x()).normalize(), normal.cross(&Vector3::y()).normalize());
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let points: Vec<Point3<f32>> = (0..2000)
+        .map(|_| Point3::from(u * rng.random_range(-1.0f32..1.0) + v * rng.random_range(-1.0f32..1.0)))
+        .collect();
+    let ramp = Vector3::new(0.4f32, -0.25, 0.3);
+    let intensities: Vec<f32> = points.iter().map(|p| 0.5 + ramp.dot(&p.coords)).collect();
+    let hoods = Neighbourhoods::of(&points, 10).unwrap();
+    let normals = vec![normal; points.len()];
+    let gradients = intensity_gradients(&points, &normals, &intensities, &hoods);
+    let expected = ramp - normal * normal.dot(&ramp);
+    for g in &gradients {
+        assert!((g - expected).norm() < 1e-3 * expected.norm(), "{g:?} vs {expected:?}");
+        assert!(g.dot(&normal).abs() < 1e-5);
+    }
+    // Prepared with `photometric`, a target carries intensities and gradients, a source of a
+    // one-off registration only intensities, and nothing when its cloud has no colours.
+    let cloud = PointCloud {
+        colors: Some(intensities.iter().map(|i| [(i * 255.0).clamp(0.0, 255.0) as u8; 3]).collect()),
+        ..PointCloud::from_positions(points.clone())
+    };
+    let prep = PrepareSettings { photometric: true, ..PrepareSettings::default() };
+    let target = PreparedCloud::new(&cloud, &prep).unwrap();
+    assert!(target.finest().intensity.is_some() && target.finest().intensity_gradients.is_some());
+    let settings = RegistrationSettings { photometric_weight: 1.0, ..RegistrationSettings::default() };
+    let source = PreparedCloud::new(&cloud, &prep.for_source_of(&settings)).unwrap();
+    assert!(source.finest().intensity.is_some() && source.finest().intensity_gradients.is_none());
+    let point_to_point = settings.clone().with_method(Method::PointToPointSvd);
+    assert!(PreparedCloud::new(&cloud, &prep.for_source_of(&point_to_point)).unwrap().finest().intensity.is_none());
+    let bare = PreparedCloud::new(&PointCloud::from_positions(points), &prep).unwrap();
+    assert!(bare.finest().intensity.is_none() && bare.finest().intensity_gradients.is_none());
+    // Registering without what the term reads is a typed error, as is a bad weight.
+    let geometric = PreparedCloud::new(&cloud, &PrepareSettings::default()).unwrap();
+    let mut without_lists =
+        PreparedCloud::new(&cloud, &PrepareSettings { target_search: false, ..prep.clone() }).unwrap();
+    without_lists.build_trees().unwrap();
+    for (s, t) in [(&bare, &target), (&source, &geometric), (&source, &without_lists), (&target, &bare)] {
+        assert!(matches!(register(s, t, &Isometry3::identity(), &settings), Err(Error::MissingAttribute { .. })));
+    }
+    for bad in [-1.0, f64::NAN, f64::INFINITY] {
+        for s in [
+            RegistrationSettings { photometric_weight: bad, ..settings.clone() },
+            RegistrationSettings { photometric_huber: bad, ..settings.clone() },
+        ] {
+            assert!(matches!(register(&source, &target, &Isometry3::identity(), &s), Err(Error::InvalidSettings(_))));
+        }
+    }
 }

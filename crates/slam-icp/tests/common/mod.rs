@@ -74,3 +74,27 @@ pub fn data_dir() -> Option<std::path::PathBuf> {
         None
     }
 }
+
+/// Intensity painted on the plane z = 0 of [`painted_plane`]: smooth blobs about 0.2 m across.
+pub fn paint(x: f32, y: f32) -> f32 {
+    use std::f32::consts::TAU;
+    0.5 + 0.2 * (TAU * x / 0.5).sin() * (TAU * y / 0.4).cos() + 0.1 * (TAU * (x + y) / 0.3).sin()
+}
+
+/// `n` random points on the plane z = 0 ([-1, 1] squared) after `T_cloud_plane`, grey with the
+/// intensity [`paint`] of their position on the plane: a flat, textured wall seen from the
+/// cloud's frame.
+#[allow(non_snake_case)]
+pub fn painted_plane(n: usize, T_cloud_plane: &Isometry3<f64>, seed: u64) -> PointCloud {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let t: Isometry3<f32> = nalgebra::convert(*T_cloud_plane);
+    let mut positions = Vec::with_capacity(n);
+    let mut colors = Vec::with_capacity(n);
+    for _ in 0..n {
+        let (x, y) = (rng.random_range(-1.0f32..1.0), rng.random_range(-1.0f32..1.0));
+        positions.push(t * Point3::new(x, y, 0.0));
+        let grey = (paint(x, y) * 255.0).round().clamp(0.0, 255.0) as u8;
+        colors.push([grey; 3]);
+    }
+    PointCloud { positions, colors: Some(colors), ..PointCloud::default() }
+}
