@@ -53,8 +53,9 @@ fn lateral_preset_drifts_little_and_writes_valid_outputs() {
     let drift = metric(&r, &["drift", "translation_pct"]);
     let final_m = metric(&r, &["final_pose", "translation_m"]);
     eprintln!("lateral 320x240x20: drift {drift:.3}% final {final_m:.4} m");
-    // Measured 2.44 % (15.6 mm final): 20 frames at 320x240 are a short, noisy run.
-    assert!(drift < 2.8, "lateral drift {drift}%");
+    // Measured 0.75 % (6.8 mm final; 2.44 % and 15.6 mm without the photometric term): 20
+    // frames at 320x240 are a short, noisy run.
+    assert!(drift < 1.2, "lateral drift {drift}%");
     check_outputs(dir.path(), 20);
 }
 
@@ -63,9 +64,11 @@ fn a_soft_depth_limit_keeps_a_wall_at_the_limit_from_stalling_the_motion() {
     // The frontal preset ends facing its back wall at about 4 m, the default depth limit: a hard
     // cut keeps the wall's points whose noise brings them nearer, a camera-attached surface
     // that holds the last frames back (measured: 69 mm final error, 5-8 mm steps instead of
-    // 25). The soft limit thins them out over a band instead (measured: 5.5 mm).
+    // 25). The soft limit thins them out over a band instead (measured: 5.5 mm). Geometry only:
+    // the photometric term holds the motion along the side walls and floor and hides most of
+    // the stall (14.4 mm hard, 7.0 mm soft).
     let dir = tempfile::tempdir().unwrap();
-    let common = ["run", "sim:frontal", "--json", "--no-loop-closure", "--out"];
+    let common = ["run", "sim:frontal", "--json", "--no-loop-closure", "--photometric", "0", "--out"];
     let run_with = |taper: &str| {
         let out = dir.path().join(taper);
         let mut args: Vec<&str> = common.to_vec();
@@ -90,9 +93,9 @@ fn kitti_clip_runs_with_bounded_drift() {
     assert_eq!(r["frames"], 51);
     let drift = metric(&r, &["drift", "translation_pct"]);
     eprintln!("KITTI straight_51: drift {drift:.3}% ATE {:.3} m", metric(&r, &["ate", "translation_m", "rmse"]));
-    // Measured 1.40 % (ATE 0.22 m). The matched disparities of this clip read about 0.15 px
-    // short, which stretches the motion by ~1.4 %; `--disparity-offset 0.15` gives 0.87 %.
-    assert!(drift < 2.0, "KITTI drift {drift}%");
+    // Measured 0.94 % (ATE 0.12 m; 1.38 % and 0.21 m without the photometric term). The
+    // matched disparities of this clip read about 0.15 px short, which stretches the motion.
+    assert!(drift < 1.2, "KITTI drift {drift}%");
     check_outputs(dir.path(), 51);
 }
 
@@ -144,12 +147,12 @@ fn loop_closure_on_the_circle_preset_cuts_the_error() {
     let final_closed = metric(&closed, &["final_pose", "translation_m"]);
     eprintln!("circle: final error {:.1} mm after loop closure", final_closed * 1e3);
     assert!(loops >= 3, "only {loops} loop closures accepted");
-    // Measured 8.2 mm / 0.17 deg (the goal: 1 cm / 0.2 deg).
+    // Measured 8.3 mm / 0.17 deg (the goal: 1 cm / 0.2 deg).
     assert!(final_closed < 0.012, "final error {final_closed} m after loop closure");
     assert!(rot_closed < 0.22, "final rotation {rot_closed} deg after loop closure");
-    // Measured ATE 0.022 m with loops vs 0.059 m without (0.049 / 0.066 before the
-    // coarse-to-fine start).
-    assert!(ate_closed < 0.04 && ate_closed < ate_open, "loop closure ATE {ate_closed} vs odometry {ate_open}");
+    // Measured ATE 0.010 m with loops vs 0.031 m without (geometry only 0.022 / 0.059; 0.049 /
+    // 0.066 before the coarse-to-fine start).
+    assert!(ate_closed < 0.025 && ate_closed < ate_open, "loop closure ATE {ate_closed} vs odometry {ate_open}");
     assert!(rot_closed < 0.5 * rot_open, "final rotation {rot_closed} vs {rot_open} deg");
     assert!(open["loop_closures"].as_array().unwrap().is_empty());
 }

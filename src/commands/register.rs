@@ -28,6 +28,10 @@ pub struct RegisterArgs {
     /// Reject pairs by hue/saturation difference (the original HSI colour rejection).
     #[arg(long)]
     pub hsi: bool,
+    /// Weight of a photometric term (plane and GICP; both clouds need colours): intensities
+    /// matched against the target's intensity gradients along its surfaces (0: geometry only).
+    #[arg(long, default_value_t = 0.0)]
+    pub photometric: f64,
     /// Maximum correspondence distance, metres (default: 5 voxels, or 1 m without --voxel).
     #[arg(long)]
     pub max_correspondence: Option<f64>,
@@ -117,6 +121,7 @@ pub fn run(args: RegisterArgs) -> anyhow::Result<()> {
         normals: matches!(method, Method::PointToPlane) || args.pyramid,
         covariances: matches!(method, Method::Gicp),
         colour: args.hsi,
+        photometric: args.photometric > 0.0,
         pyramid_factors: if args.pyramid { vec![4.0, 2.0] } else { Vec::new() },
         ..PrepareSettings::default()
     };
@@ -127,6 +132,7 @@ pub fn run(args: RegisterArgs) -> anyhow::Result<()> {
         rejection: Rejection { colour_hs: args.hsi, ..Rejection::default() },
         use_pyramid: args.pyramid,
         anderson_depth: args.anderson,
+        photometric_weight: args.photometric,
         ..RegistrationSettings::default()
     };
     let start = Instant::now();

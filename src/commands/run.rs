@@ -43,6 +43,15 @@ pub struct RunArgs {
     /// squares); the registration converges without it first, then refines with it.
     #[arg(long, default_value_t = 0.5)]
     pub huber: f64,
+    /// Weight of the photometric term of GICP and point-to-plane: the frame's intensities are
+    /// matched against the local map's intensity gradients along its surfaces, which holds the
+    /// motion along textured walls and floors (0: geometry only).
+    #[arg(long, default_value_t = OdometrySettings::default().photometric_weight)]
+    pub photometric: f64,
+    /// Huber threshold of the photometric term, a multiple of the intensity residuals' spread
+    /// (0: plain least squares).
+    #[arg(long, default_value_t = OdometrySettings::default().photometric_huber)]
+    pub photometric_huber: f64,
     /// Added to every disparity before back-projection, pixels (a rig's disparity offset or a
     /// matcher's measured bias): depth = fx * baseline / (disparity + offset).
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
@@ -121,6 +130,8 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         kernel: if args.huber > 0.0 { slam_icp::RobustKernel::Huber(args.huber) } else { slam_icp::RobustKernel::None },
         loop_closure: !args.no_loop_closure,
         depth_taper: args.depth_taper,
+        photometric_weight: args.photometric,
+        photometric_huber: args.photometric_huber,
         keyframe_min_overlap: args.keyframe_overlap,
         ..OdometrySettings::default()
     };

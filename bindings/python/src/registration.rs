@@ -170,12 +170,13 @@ impl PyRegistration {
 /// 5 voxels (1 m without `voxel`). `hsi`: reject pairs by hue/saturation difference (needs
 /// colours). `pyramid`: coarse-to-fine at 4x, 2x, 1x the voxel. `kernel` ('huber', 'cauchy',
 /// 'geman_mcclure', 'tukey') with `kernel_scale` metres. `anderson`: Anderson acceleration depth
-/// of 'point' and 'svd' (0: plain iteration). Defaults equal the `slam-rs register`
+/// of 'point' and 'svd' (0: plain iteration). `photometric`: weight of the photometric term of
+/// 'plane' and 'gicp' (needs colours; 0: geometry only). Defaults equal the `slam-rs register`
 /// CLI's, so both give the same transform on the same files. The GIL is released throughout.
 #[pyfunction]
 #[pyo3(signature = (source, target, init=None, *, method="gicp", voxel=None, max_correspondence=None, hsi=false,
     max_iterations=50, pyramid=false, neighbours=10, kernel=None, kernel_scale=1.0, sampling_stride=1,
-    min_fitness=0.3, anderson=3))]
+    min_fitness=0.3, anderson=3, photometric=0.0))]
 #[allow(clippy::too_many_arguments)]
 pub fn register<'py>(
     py: Python<'py>,
@@ -194,6 +195,7 @@ pub fn register<'py>(
     sampling_stride: usize,
     min_fitness: f64,
     anderson: usize,
+    photometric: f64,
 ) -> PyResult<PyRegistration> {
     let method = parse_method(method)?;
     let init: Isometry3<f64> = match init {
@@ -205,12 +207,16 @@ pub fn register<'py>(
     if hsi && (source.get().colors.is_none() || target.get().colors.is_none()) {
         return Err(invalid("hsi=True needs colours on both clouds; pass PointClouds with colors"));
     }
+    if photometric > 0.0 && (source.get().colors.is_none() || target.get().colors.is_none()) {
+        return Err(invalid("photometric > 0 needs colours on both clouds; pass PointClouds with colors"));
+    }
     let prepare = PrepareSettings {
         voxel_m: voxel,
         neighbours_k: neighbours,
         normals: matches!(method, Method::PointToPlane) || pyramid,
         covariances: matches!(method, Method::Gicp),
         colour: hsi,
+        photometric: photometric > 0.0,
         pyramid_factors: if pyramid { vec![4.0, 2.0] } else { Vec::new() },
         ..PrepareSettings::default()
     };
@@ -224,6 +230,7 @@ pub fn register<'py>(
         use_pyramid: pyramid,
         min_fitness,
         anderson_depth: anderson,
+        photometric_weight: photometric,
         ..RegistrationSettings::default()
     };
     let (s, t) = (source.get(), target.get());

@@ -31,7 +31,7 @@ fn auto_num_disparities(rig: &StereoRig) -> u32 {
 }
 
 /// The `slam-rs run` flags `Slam` and `run` take as keywords (`--huber`, `--disparity-offset`,
-/// `--depth-taper`, `--keyframe-overlap`).
+/// `--depth-taper`, `--keyframe-overlap`, `--photometric`, `--photometric-huber`).
 #[derive(Debug, Clone, Copy)]
 struct RunFlags {
     /// Huber kernel scale in registration voxels; 0: plain least squares.
@@ -42,11 +42,15 @@ struct RunFlags {
     depth_taper: f32,
     /// A keyframe also when less than this fraction of a frame overlaps the local map; 0: off.
     keyframe_overlap: f64,
+    /// Weight of the registration's photometric term; 0: geometry only.
+    photometric: f64,
+    /// Huber threshold of the photometric term, a multiple of the residuals' spread; 0: none.
+    photometric_huber: f64,
 }
 
 impl RunFlags {
     /// Writes these into `s`; a non-finite or negative kernel, or a non-finite offset, is an error
-    /// (the taper and the overlap are checked by the pipeline itself).
+    /// (the taper, the overlap and the photometric settings are checked by the pipeline itself).
     fn apply(self, s: &mut OdometrySettings) -> PyResult<()> {
         if !(self.huber.is_finite() && self.huber >= 0.0) {
             return Err(invalid(format!("huber = {} must be a non-negative number of voxels", self.huber)));
@@ -58,6 +62,8 @@ impl RunFlags {
         s.disparity_offset_px = self.disparity_offset;
         s.depth_taper = self.depth_taper;
         s.keyframe_min_overlap = self.keyframe_overlap;
+        s.photometric_weight = self.photometric;
+        s.photometric_huber = self.photometric_huber;
         Ok(())
     }
 }
@@ -126,12 +132,13 @@ impl PySlam {
     /// A pipeline for frames of `rig` (a `StereoRig`). `voxel` (metres) defaults to the first
     /// frame's median depth / 60; `max_depth` to `fx * baseline / 3`; `num_disparities` to
     /// `fx * baseline / 3 m` rounded up to 16 within 64..128. `huber` (voxels, 0: none),
-    /// `disparity_offset` (pixels), `depth_taper` (0: a hard depth cut) and `keyframe_overlap`
-    /// (0: keyframes by motion only) are the `slam-rs run` flags of the same names.
+    /// `disparity_offset` (pixels), `depth_taper` (0: a hard depth cut), `keyframe_overlap`
+    /// (0: keyframes by motion only), `photometric` (0: geometry only) and `photometric_huber`
+    /// are the `slam-rs run` flags of the same names.
     #[new]
     #[pyo3(signature = (rig, *, method="gicp", voxel=None, max_depth=None, num_disparities=None, loop_closure=true,
         max_iterations=30, local_map_keyframes=5, min_fitness=0.3, huber=0.5, disparity_offset=0.0, depth_taper=0.0,
-        keyframe_overlap=0.0))]
+        keyframe_overlap=0.0, photometric=100.0, photometric_huber=0.75))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         rig: PyRef<'_, PyStereoRig>,
@@ -147,6 +154,8 @@ impl PySlam {
         disparity_offset: f64,
         depth_taper: f32,
         keyframe_overlap: f64,
+        photometric: f64,
+        photometric_huber: f64,
     ) -> PyResult<Self> {
         let rig = rig.inner;
         let s = settings(
@@ -159,7 +168,7 @@ impl PySlam {
             max_iterations,
             local_map_keyframes,
             min_fitness,
-            RunFlags { huber, disparity_offset, depth_taper, keyframe_overlap },
+            RunFlags { huber, disparity_offset, depth_taper, keyframe_overlap, photometric, photometric_huber },
         )?;
         Ok(Self { inner: StereoOdometry::new(rig, s).py()?, next_index: 0 })
     }
@@ -350,7 +359,7 @@ fn open_input(input: &Bound<'_, PyAny>) -> PyResult<Box<dyn StereoSource>> {
 #[pyfunction]
 #[pyo3(signature = (input, out=None, *, method="gicp", voxel=None, max_depth=None, num_disparities=None,
     loop_closure=true, max_frames=None, huber=0.5, disparity_offset=0.0, depth_taper=0.0, keyframe_overlap=0.0,
-    odometry=None))]
+    photometric=100.0, photometric_huber=0.75, odometry=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn run<'py>(
     py: Python<'py>,
@@ -366,6 +375,8 @@ pub fn run<'py>(
     disparity_offset: f64,
     depth_taper: f32,
     keyframe_overlap: f64,
+    photometric: f64,
+    photometric_huber: f64,
     odometry: Option<PathBuf>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let prior = odometry.as_deref().map(MotionPrior::read).transpose().py()?;
@@ -382,7 +393,7 @@ pub fn run<'py>(
         defaults.max_iterations,
         defaults.local_map_keyframes,
         defaults.min_fitness,
-        RunFlags { huber, disparity_offset, depth_taper, keyframe_overlap },
+        RunFlags { huber, disparity_offset, depth_taper, keyframe_overlap, photometric, photometric_huber },
     )?;
     let num_disparities = s.matcher.num_disparities;
     let result = py.detach(|| run_source(&mut source, s, max_frames, prior)).py()?;

@@ -107,6 +107,38 @@ def test_hsi_needs_colours_and_works_with_them():
     np.testing.assert_allclose(reg.transform, np.eye(4), atol=1e-6)
 
 
+def painted_plane(n, seed, transform):
+    """n random points of the plane z = 0 moved by transform, grey with a smooth pattern."""
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(-1.0, 1.0, (n, 2))
+    paint = 0.5 + 0.2 * np.sin(2 * np.pi * xy[:, 0] / 0.5) * np.cos(2 * np.pi * xy[:, 1] / 0.4)
+    grey = np.clip(np.round(paint * 255), 0, 255).astype(np.uint8)
+    pts = np.c_[xy, np.zeros(n)] @ transform[:3, :3].T + transform[:3, 3]
+    return slam_rs.PointCloud(pts.astype(np.float32), colors=np.repeat(grey[:, None], 3, axis=1))
+
+
+def test_photometric_term_finds_a_slide_along_a_painted_plane(cli, tmp_path):
+    # A flat wall slid 5 cm in its own plane: invisible to the geometry, not to the intensities.
+    truth = np.eye(4)
+    truth[:3, 3] = [0.04, -0.03, 0.0]
+    target = painted_plane(20000, 1, np.eye(4))
+    source = painted_plane(20000, 2, np.linalg.inv(truth))
+    kw = dict(method="gicp", voxel=0.03, max_correspondence=0.5)
+    geometric = slam_rs.register(source, target, **kw)
+    photometric = slam_rs.register(source, target, photometric=100.0, **kw)
+    assert pose_error(geometric.transform, truth)[0] > 0.01
+    dt, dr = pose_error(photometric.transform, truth)
+    assert dt < 0.002 and dr < 0.05, (dt, dr)
+    with pytest.raises(slam_rs.InvalidInputError, match="colours"):
+        slam_rs.register(source.points, target, photometric=100.0)
+    # The CLI gives the same transform from the same clouds written to PLY.
+    source.write(tmp_path / "source.ply")
+    target.write(tmp_path / "target.ply")
+    out = cli.json("register", tmp_path / "source.ply", tmp_path / "target.ply", "--voxel", "0.03",
+                   "--max-correspondence", "0.5", "--photometric", "100")
+    np.testing.assert_allclose(np.array(out["T_target_source"]), photometric.transform, rtol=0, atol=1e-9)
+
+
 @pytest.mark.parametrize("method", ["point", "svd"])
 def test_anderson_acceleration_same_optimum_fewer_iterations(scene_pair, method):
     # Point-to-point has many fixed points along its valley, millimetres apart here: the

@@ -78,6 +78,23 @@ def test_keyframe_overlap_keyword(lateral):
         slam_rs.Slam(lateral.rig, keyframe_overlap=1.5)
 
 
+def test_photometric_keywords(lateral):
+    # The photometric term is on by default; off, the same frames track by geometry alone and
+    # end elsewhere (both near the truth); a negative weight is refused.
+    ends = {}
+    for weight in (100.0, 0.0):
+        result = slam_rs.run(lateral, loop_closure=False, photometric=weight)
+        assert result["metrics"]["ate"]["translation_m"]["rmse"] < 0.05
+        ends[weight] = result["trajectory"][-1]
+    default = slam_rs.run(lateral, loop_closure=False)["trajectory"][-1]
+    np.testing.assert_array_equal(default, ends[100.0])
+    assert np.abs(ends[100.0] - ends[0.0]).max() > 1e-6
+    with pytest.raises(slam_rs.InvalidInputError, match="photometric_weight"):
+        slam_rs.Slam(lateral.rig, photometric=-1.0)
+    with pytest.raises(slam_rs.InvalidInputError, match="photometric_huber"):
+        slam_rs.run(lateral, photometric_huber=float("nan"))
+
+
 def test_run_writes_outputs_and_evaluates(lateral, tmp_path):
     result = slam_rs.run(lateral, out=tmp_path, loop_closure=False)
     assert result["frames"] == 8 and result["trajectory"].shape == (8, 4, 4)

@@ -203,9 +203,11 @@ def register(
     sampling_stride: int = 1,
     min_fitness: float = 0.3,
     anderson: int = 3,
+    photometric: float = 0.0,
 ) -> Registration:
     """Aligns source onto target ('gicp' | 'plane' | 'point' | 'svd'); defaults equal the CLI's.
-    anderson: Anderson acceleration depth of 'point' and 'svd' (0: plain iteration)."""
+    anderson: Anderson acceleration depth of 'point' and 'svd' (0: plain iteration).
+    photometric: weight of the photometric term of 'plane' and 'gicp' (needs colours; 0: off)."""
 
 # --- datasets --------------------------------------------------------------------------------
 
@@ -371,6 +373,8 @@ class Slam:
         disparity_offset: float = 0.0,
         depth_taper: float = 0.0,
         keyframe_overlap: float = 0.0,
+        photometric: float = 100.0,
+        photometric_huber: float = 0.75,
     ) -> None: ...
     def process(self, left: _Image, right: _Image, timestamp: Optional[float] = None,
                 prior: Optional[npt.ArrayLike] = None) -> dict:
@@ -406,6 +410,8 @@ def run(
     disparity_offset: float = 0.0,
     depth_taper: float = 0.0,
     keyframe_overlap: float = 0.0,
+    photometric: float = 100.0,
+    photometric_huber: float = 0.75,
     odometry: Optional[_Path] = None,
 ) -> dict:
     """The whole pipeline over a KITTI/stereo folder, a ROS 2 bag, "sim:<preset>" or a sequence object.

@@ -353,6 +353,13 @@ impl StereoOdometry {
                 message: format!("{t} must be a fraction of the depth limit in [0, 1)"),
             });
         }
+        for (name, v) in
+            [("photometric_weight", settings.photometric_weight), ("photometric_huber", settings.photometric_huber)]
+        {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::InvalidSetting { name, message: format!("{v} must be finite and >= 0") });
+            }
+        }
         let overlap = settings.keyframe_min_overlap;
         if !(0.0..=1.0).contains(&overlap) {
             return Err(Error::InvalidSetting {
@@ -563,6 +570,11 @@ impl StereoOdometry {
         self.settings.method.is_point_to_point()
     }
 
+    /// Whether the frame-to-map registration has a photometric term (its metric has surfaces).
+    fn photometric(&self) -> bool {
+        self.settings.photometric_weight > 0.0 && !self.settings.method.is_point_to_point()
+    }
+
     fn prepare_settings(&self, voxel_m: f32) -> PrepareSettings {
         PrepareSettings {
             voxel_m: Some(voxel_m),
@@ -573,6 +585,7 @@ impl StereoOdometry {
             pyramid_factors: Vec::new(),
             morton_order: true,
             target_search: true,
+            photometric: self.photometric(),
         }
     }
 
@@ -586,6 +599,8 @@ impl StereoOdometry {
             max_correspondence_m: 3.0 * f64::from(voxel_m),
             min_fitness: self.settings.min_fitness,
             degenerate_ratio: self.settings.degenerate_ratio,
+            photometric_weight: if self.photometric() { self.settings.photometric_weight } else { 0.0 },
+            photometric_huber: self.settings.photometric_huber,
             ..RegistrationSettings::default()
         }
     }
@@ -928,6 +943,10 @@ impl StereoOdometry {
             merged.normals = Some(Vec::with_capacity(total));
             merged.covariances = Some(Vec::with_capacity(total));
         }
+        // Colours only for the photometric term (its intensity gradients).
+        if self.photometric() && local.iter().all(|kf| kf.cloud.colors.is_some()) {
+            merged.colors = Some(local.iter().flat_map(|kf| kf.cloud.colors.iter().flatten().copied()).collect());
+        }
         for kf in local {
             // Positions (and geometry) only: the registration target needs no colours, and
             // copying whole clouds just to move them would double the work.
@@ -1015,6 +1034,7 @@ impl StereoOdometry {
         // Verification measures the fit: plain least squares, so that a kernel cannot make a
         // wrong place look good by ignoring what does not match.
         settings.kernel = RobustKernel::None;
+        settings.photometric_weight = 0.0;
         let coarse =
             slam_icp::register_with_workspace(&cur.prepared, &old.prepared, &guess, &settings, &mut self.workspace)?;
         settings.max_correspondence_m = 2.0 * f64::from(voxel_m);
@@ -1354,6 +1374,38 @@ mod tests {
         look_alike.T_world_keyframe = drift;
         same.keyframes[1] = look_alike;
         assert!(same.verify_loop(0, 1, radius, voxel).unwrap().is_none(), "a different room was accepted as a loop");
+    }
+
+    #[test]
+    fn the_photometric_term_gets_a_coloured_local_map_and_checks_its_settings() {
+        let seq = Preset::Lateral.sequence(&SimConfig { width: 320, height: 240, ..SimConfig::default() }).unwrap();
+        let rig = *seq.rig();
+        for weight in [100.0, 0.0] {
+            let settings = OdometrySettings {
+                photometric_weight: weight,
+                background_local_map: false,
+                ..OdometrySettings::default()
+            };
+            let mut odo = StereoOdometry::new(rig, settings).unwrap();
+            for i in 0..3 {
+                odo.process(&seq.frame(i).unwrap().into_stereo_frame().unwrap()).unwrap();
+            }
+            let target = odo.target.as_ref().unwrap().finest();
+            assert_eq!(target.intensity_gradients.is_some(), weight > 0.0, "weight {weight}");
+            assert_eq!(odo.target_cloud.colors.is_some(), weight > 0.0, "weight {weight}");
+        }
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            let weight = OdometrySettings { photometric_weight: bad, ..OdometrySettings::default() };
+            let huber = OdometrySettings { photometric_huber: bad, ..OdometrySettings::default() };
+            assert!(matches!(
+                StereoOdometry::new(rig, weight),
+                Err(Error::InvalidSetting { name: "photometric_weight", .. })
+            ));
+            assert!(matches!(
+                StereoOdometry::new(rig, huber),
+                Err(Error::InvalidSetting { name: "photometric_huber", .. })
+            ));
+        }
     }
 
     #[test]

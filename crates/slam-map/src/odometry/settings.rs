@@ -40,6 +40,13 @@ pub struct OdometrySettings {
     /// Robust kernel of the frame-to-map registration, its scale in registration voxels (the
     /// voxel is scene-dependent, so a scale in metres could not suit rooms and roads alike).
     pub kernel: RobustKernel,
+    /// Weight of the photometric term of the frame-to-map registration (GICP and point-to-plane;
+    /// see `slam_icp::photometric`): the intensity of the frame's points against the local map's
+    /// intensity gradients along its surfaces, which holds the motion along textured walls and
+    /// floors that the geometry leaves loose. `0`: geometry only.
+    pub photometric_weight: f64,
+    /// Huber threshold of the photometric term, a multiple of the intensity residuals' spread.
+    pub photometric_huber: f64,
     /// Maximum Gauss-Newton/SVD iterations per registration.
     pub max_iterations: usize,
     /// Keyframes whose clouds form the local map the frames register against.
@@ -89,6 +96,8 @@ impl Default for OdometrySettings {
             disparity_sigma_px: 0.0,
             method: Method::Gicp,
             kernel: RobustKernel::Huber(0.5),
+            photometric_weight: 100.0,
+            photometric_huber: 0.75,
             max_iterations: 30,
             local_map_keyframes: 5,
             keyframe_translation_m: None,
