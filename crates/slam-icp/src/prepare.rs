@@ -145,7 +145,12 @@ impl Level {
             let lists = if settings.target_search { Neighbourhoods::of(&points, settings.neighbours_k) } else { None };
             (None, None, lists)
         } else if let (Some(nm), Some(cv), false) = (&cloud.normals, &cloud.covariances, settings.covariances) {
-            (Some(nm.clone()), Some(cv.clone()), None)
+            // The cloud's own geometry (a stereo noise model): the lists need a k-NN of their own.
+            let lists = if settings.target_search { Neighbourhoods::of(&points, settings.neighbours_k) } else { None };
+            if let (Some(i), Some(h)) = (&intensity, &lists) {
+                intensity_gradients = Some(photometric::intensity_gradients(&points, nm, i, h));
+            }
+            (Some(nm.clone()), Some(cv.clone()), lists)
         } else {
             if settings.neighbours_k < 3 {
                 return Err(Error::InvalidSettings(format!(

@@ -1380,9 +1380,11 @@ mod tests {
     fn the_photometric_term_gets_a_coloured_local_map_and_checks_its_settings() {
         let seq = Preset::Lateral.sequence(&SimConfig { width: 320, height: 240, ..SimConfig::default() }).unwrap();
         let rig = *seq.rig();
-        for weight in [100.0, 0.0] {
+        // With and without the stereo noise model, whose covariances the local map keeps.
+        for (weight, disparity_sigma_px) in [(100.0, 0.0), (0.0, 0.0), (100.0, 0.1)] {
             let settings = OdometrySettings {
                 photometric_weight: weight,
+                disparity_sigma_px,
                 background_local_map: false,
                 ..OdometrySettings::default()
             };
@@ -1391,8 +1393,10 @@ mod tests {
                 odo.process(&seq.frame(i).unwrap().into_stereo_frame().unwrap()).unwrap();
             }
             let target = odo.target.as_ref().unwrap().finest();
-            assert_eq!(target.intensity_gradients.is_some(), weight > 0.0, "weight {weight}");
-            assert_eq!(odo.target_cloud.colors.is_some(), weight > 0.0, "weight {weight}");
+            let case = format!("weight {weight}, disparity sigma {disparity_sigma_px}");
+            assert_eq!(target.intensity_gradients.is_some(), weight > 0.0, "{case}");
+            assert_eq!(odo.target_cloud.colors.is_some(), weight > 0.0, "{case}");
+            assert_eq!(odo.target_cloud.covariances.is_some(), disparity_sigma_px > 0.0, "{case}");
         }
         for bad in [-1.0, f64::NAN, f64::INFINITY] {
             let weight = OdometrySettings { photometric_weight: bad, ..OdometrySettings::default() };
