@@ -42,6 +42,9 @@ fn check_outputs(dir: &Path, frames: usize) {
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
     assert_eq!(report["per_frame"].as_array().unwrap().len(), frames);
+    // The settings that change what the registration sees are recorded with the results.
+    assert_eq!(report["settings"]["photometric"], 100.0);
+    assert_eq!(report["settings"]["kernel_voxels"], 0.5);
 }
 
 #[test]

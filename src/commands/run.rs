@@ -233,6 +233,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         "input": args.input, "out": args.out, "frames": reports.len(), "skipped_frames": skipped,
         "method": Method::from(args.method).name(), "voxel_m": odometry.voxel_m(),
         "num_disparities": settings.matcher.num_disparities,
+        "settings": settings.recorded(),
         "wall_s": wall_s, "frames_per_s": n / wall_s,
         "mean_ms": {
             "disparity": mean(|r| r.timings.disparity_ms), "cloud": mean(|r| r.timings.cloud_ms),

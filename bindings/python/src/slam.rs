@@ -353,7 +353,8 @@ fn open_input(input: &Bound<'_, PyAny>) -> PyResult<Box<dyn StereoSource>> {
 /// `"sim:<preset>"`, a `StereoSequence` or a `SimSequence`. With `out`, writes trajectory.txt (TUM), trajectory_kitti.txt, map.ply and
 /// report.json there. Returns a dict: `trajectory` `(N, 4, 4)`, `timestamps`, `map`
 /// (`PointCloud`), `per_frame` (list of frame reports), `keyframes`, `loop_closures`,
-/// `voxel_m`, `num_disparities`, `wall_s`, `frames_per_s`, `skipped_frames`, and `metrics`
+/// `voxel_m`, `num_disparities`, `settings` (what changes the registration: kernel, photometric
+/// term, disparity offset, depth taper, ...), `wall_s`, `frames_per_s`, `skipped_frames`, and `metrics`
 /// (as `evaluate_trajectory`, against the input's ground truth re-anchored at the first frame)
 /// or None. `odometry`: an external odometry's trajectory file (as `slam-rs run --odometry`).
 #[pyfunction]
@@ -396,6 +397,7 @@ pub fn run<'py>(
         RunFlags { huber, disparity_offset, depth_taper, keyframe_overlap, photometric, photometric_huber },
     )?;
     let num_disparities = s.matcher.num_disparities;
+    let recorded = s.recorded();
     let result = py.detach(|| run_source(&mut source, s, max_frames, prior)).py()?;
     if result.reports.is_empty() {
         return Err(invalid(format!("input: no frame could be processed ({} skipped)", result.skipped.len())));
@@ -403,7 +405,8 @@ pub fn run<'py>(
     let n = result.reports.len() as f64;
     let summary = serde_json::json!({
         "frames": result.reports.len(), "skipped_frames": result.skipped, "method": parse_method(method)?.name(),
-        "voxel_m": result.odometry.voxel_m(), "num_disparities": num_disparities, "wall_s": result.wall_s,
+        "voxel_m": result.odometry.voxel_m(), "num_disparities": num_disparities, "settings": recorded,
+        "wall_s": result.wall_s,
         "frames_per_s": n / result.wall_s.max(1e-9), "keyframes": result.odometry.keyframes().len(),
         "loop_closures": result.odometry.loop_closures(), "map_points": result.map.len(), "metrics": result.metrics,
     });

@@ -85,6 +85,7 @@ def test_photometric_keywords(lateral):
     for weight in (100.0, 0.0):
         result = slam_rs.run(lateral, loop_closure=False, photometric=weight)
         assert result["metrics"]["ate"]["translation_m"]["rmse"] < 0.05
+        assert result["settings"]["photometric"] == weight and result["settings"]["loop_closure"] is False
         ends[weight] = result["trajectory"][-1]
     default = slam_rs.run(lateral, loop_closure=False)["trajectory"][-1]
     np.testing.assert_array_equal(default, ends[100.0])

@@ -22,7 +22,7 @@ use slam_icp::{Method, PrepareSettings, PreparedCloud, Registration, Registratio
 
 pub use keyframes::Keyframe;
 pub use motion_prior::MotionPrior;
-pub use settings::OdometrySettings;
+pub use settings::{OdometrySettings, RecordedSettings};
 pub use stereo_noise::StereoNoise;
 
 use crate::error::{Error, Result};

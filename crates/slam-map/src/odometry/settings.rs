@@ -1,5 +1,6 @@
 //! Settings of the stereo odometry pipeline.
 
+use serde::Serialize;
 use slam_disparity::MatcherParams;
 use slam_icp::{Method, RobustKernel};
 
@@ -112,6 +113,47 @@ impl Default for OdometrySettings {
             loop_max_rmse_voxels: 0.6,
             map_voxel_m: None,
             background_local_map: true,
+        }
+    }
+}
+
+/// The settings that change what the registration sees, as a run records them with its results
+/// (`report.json`'s `settings`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RecordedSettings {
+    /// Error metric (short name).
+    pub method: &'static str,
+    /// Robust kernel scale in registration voxels (`0`: plain least squares).
+    pub kernel_voxels: f64,
+    /// [`OdometrySettings::photometric_weight`].
+    pub photometric: f64,
+    /// [`OdometrySettings::photometric_huber`].
+    pub photometric_huber: f64,
+    /// [`OdometrySettings::disparity_offset_px`].
+    pub disparity_offset_px: f64,
+    /// [`OdometrySettings::disparity_sigma_px`].
+    pub disparity_sigma_px: f64,
+    /// [`OdometrySettings::depth_taper`].
+    pub depth_taper: f32,
+    /// [`OdometrySettings::keyframe_min_overlap`].
+    pub keyframe_overlap: f64,
+    /// [`OdometrySettings::loop_closure`].
+    pub loop_closure: bool,
+}
+
+impl OdometrySettings {
+    /// What a run records of these settings.
+    pub fn recorded(&self) -> RecordedSettings {
+        RecordedSettings {
+            method: self.method.name(),
+            kernel_voxels: self.kernel.scale().unwrap_or(0.0),
+            photometric: self.photometric_weight,
+            photometric_huber: self.photometric_huber,
+            disparity_offset_px: self.disparity_offset_px,
+            disparity_sigma_px: self.disparity_sigma_px,
+            depth_taper: self.depth_taper,
+            keyframe_overlap: self.keyframe_min_overlap,
+            loop_closure: self.loop_closure,
         }
     }
 }
