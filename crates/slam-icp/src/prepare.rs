@@ -140,17 +140,16 @@ impl Level {
             (Some(c), true) => Some(c.par_iter().map(|rgb| photometric::intensity(*rgb)).collect::<Vec<_>>()),
             _ => None,
         };
-        let mut intensity_gradients = None;
-        let (normals, covariances, neighbourhoods) = if !need_geometry {
-            let lists = if settings.target_search { Neighbourhoods::of(&points, settings.neighbours_k) } else { None };
-            (None, None, lists)
+        // Lists of a k-NN of their own, for a target whose geometry needs none here.
+        let own_lists =
+            || if settings.target_search { Neighbourhoods::of(&points, settings.neighbours_k) } else { None };
+        // `surface_normals`: every point's normal where known (the gradients need them), kept in
+        // the level when `keep_normals`.
+        let (surface_normals, keep_normals, covariances, neighbourhoods) = if !need_geometry {
+            (None, false, None, own_lists())
         } else if let (Some(nm), Some(cv), false) = (&cloud.normals, &cloud.covariances, settings.covariances) {
-            // The cloud's own geometry (a stereo noise model): the lists need a k-NN of their own.
-            let lists = if settings.target_search { Neighbourhoods::of(&points, settings.neighbours_k) } else { None };
-            if let (Some(i), Some(h)) = (&intensity, &lists) {
-                intensity_gradients = Some(photometric::intensity_gradients(&points, nm, i, h));
-            }
-            (Some(nm.clone()), Some(cv.clone()), lists)
+            // The cloud's own geometry (a stereo noise model).
+            (Some(nm.clone()), true, Some(cv.clone()), own_lists())
         } else {
             if settings.neighbours_k < 3 {
                 return Err(Error::InvalidSettings(format!(
@@ -161,13 +160,14 @@ impl Level {
             let (raw, hoods) =
                 knn_covariances_and_neighbourhoods(&points, settings.neighbours_k.min(n), settings.target_search);
             let (covs, nrms): (Vec<_>, Vec<_>) = raw.par_iter().map(regularise).unzip();
-            if let (Some(i), Some(h)) = (&intensity, &hoods) {
-                intensity_gradients = Some(photometric::intensity_gradients(&points, &nrms, i, h));
-            }
-            let normals = if settings.normals { Some(nrms) } else { None };
             let covariances = if settings.covariances { Some(covs) } else { None };
-            (normals, covariances, hoods)
+            (Some(nrms), settings.normals, covariances, hoods)
         };
+        let intensity_gradients = match (&intensity, &surface_normals, &neighbourhoods) {
+            (Some(i), Some(nm), Some(h)) => Some(photometric::intensity_gradients(&points, nm, i, h)),
+            _ => None,
+        };
+        let normals = surface_normals.filter(|_| keep_normals);
         let hs = match (&cloud.colors, settings.colour) {
             (Some(c), true) => Some(c.par_iter().map(|rgb| hs_disk(*rgb)).collect()),
             _ => None,
@@ -241,8 +241,8 @@ impl PreparedCloud {
 
     /// Makes a cloud prepared without [`PrepareSettings::target_search`] usable as a target: builds
     /// the kd-tree of every level that lacks one (no neighbour lists: its searches all go to the
-    /// tree; and no intensity gradients, so it cannot be the target of a photometric term). For a source that turns out to be needed as a target later (the odometry's
-    /// keyframes).
+    /// tree; and no intensity gradients, so it cannot be the target of a photometric term). For
+    /// a source that turns out to be needed as a target later (the odometry's keyframes).
     pub fn build_trees(&mut self) -> Result<()> {
         for level in &mut self.levels {
             if level.tree.is_none() {
