@@ -948,8 +948,8 @@ impl StereoOdometry {
             merged.colors = Some(local.iter().flat_map(|kf| kf.cloud.colors.iter().flatten().copied()).collect());
         }
         for kf in local {
-            // Positions (and geometry) only: the registration target needs no colours, and
-            // copying whole clouds just to move them would double the work.
+            // Positions (and geometry; colours were gathered above when the photometric term
+            // reads them): copying whole clouds just to move them would double the work.
             let t: Isometry3<f32> = nalgebra::convert(kf.T_world_keyframe);
             merged.positions.extend(kf.cloud.positions.iter().map(|p| t * p));
             if let (Some(dst_n), Some(dst_c), Some(src_n), Some(src_c)) =
