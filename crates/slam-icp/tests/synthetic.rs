@@ -132,19 +132,25 @@ fn results_do_not_depend_on_the_thread_count() {
     let truth = random_transform(0.05, 0.05, 10);
     let mut source_cloud = target_cloud.clone();
     source_cloud.transform(&truth.inverse());
-    for method in METHODS {
+    // The four methods, then the two surface methods with the photometric term (the bumpy
+    // surface is coloured).
+    let photometric = [(Method::PointToPlane, 100.0), (Method::Gicp, 100.0)];
+    for (method, photometric_weight) in METHODS.map(|m| (m, 0.0)).into_iter().chain(photometric) {
         let run = |threads: usize| {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
             pool.install(|| {
-                let s = RegistrationSettings { max_iterations: 5, ..fine_settings(method) };
-                let prep = PrepareSettings { voxel_m: Some(0.03), ..PrepareSettings::default() };
+                let s = RegistrationSettings { max_iterations: 5, photometric_weight, ..fine_settings(method) };
+                let prep = PrepareSettings { voxel_m: Some(0.03), photometric: true, ..PrepareSettings::default() };
                 register_clouds(&source_cloud, &target_cloud, &Isometry3::identity(), &prep, &s).unwrap()
             })
         };
         let a = run(1);
         let b = run(2);
         let (rot, trans) = pose_error(&a.T_target_source, &b.T_target_source);
-        assert!(rot < 1e-9 && trans < 1e-9, "{method:?}: 1 vs 2 threads differ by {rot} rad {trans} m");
+        assert!(
+            rot < 1e-9 && trans < 1e-9,
+            "{method:?} photometric {photometric_weight}: 1 vs 2 threads differ by {rot} rad {trans} m"
+        );
         assert_eq!(a.inlier_count, b.inlier_count);
         assert_eq!(a.iterations, b.iterations);
     }
