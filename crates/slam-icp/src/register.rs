@@ -276,7 +276,8 @@ fn iterate(
     let max_d2 = (max_corr_m * max_corr_m).min(f32::MAX as f64) as f32;
     let t32: Isometry3<f32> = nalgebra::convert(*t);
     let (src_hs, tgt_hs) = (inp.src_hs, inp.tgt_hs);
-    let photometric = inp.photometric;
+    // The residuals' spread is only read by the photometric kernel.
+    let spread_of = inp.photometric.filter(|_| s.photometric_huber > 0.0);
 
     // Pass 1: nearest neighbours.
     ws.pairs.par_chunks_mut(CHUNK).zip(ws.stats.par_iter_mut()).enumerate().for_each(|(ci, (pairs, st))| {
@@ -323,7 +324,7 @@ fn iterate(
                 pair.hs_diff = d;
                 st.hs_sum += d as f64;
             }
-            if let (Some(ph), Some(p)) = (photometric, tgt_pts.get(idx as usize))
+            if let (Some(ph), Some(p)) = (spread_of, tgt_pts.get(idx as usize))
                 && let Some((r, _)) = ph.residual(i, idx as usize, &(moved - p).cast::<f64>())
             {
                 st.photo_abs_sum += r.abs();

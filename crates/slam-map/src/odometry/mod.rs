@@ -599,7 +599,8 @@ impl StereoOdometry {
             max_correspondence_m: 3.0 * f64::from(voxel_m),
             min_fitness: self.settings.min_fitness,
             degenerate_ratio: self.settings.degenerate_ratio,
-            photometric_weight: if self.photometric() { self.settings.photometric_weight } else { 0.0 },
+            // Point-to-point ignores it (RegistrationSettings::uses_photometric).
+            photometric_weight: self.settings.photometric_weight,
             photometric_huber: self.settings.photometric_huber,
             ..RegistrationSettings::default()
         }
