@@ -697,6 +697,49 @@ impl StereoOdometry {
         })
     }
 
+    /// Processes the next frame with a disparity computed elsewhere instead of matching the
+    /// pair: a stereo camera's own matcher, another algorithm, or a simulator's exact
+    /// disparities (which separates the matcher's error from the rest of the pipeline).
+    /// `disparity` holds the left view's disparity of every pixel of `frame`, in pixels; a
+    /// value that is not finite and positive counts as invalid. The left image still colours
+    /// the points, and `motion_prior` is as for [`StereoOdometry::process_with_prior`]. A
+    /// disparity whose size differs from the frame's is an error.
+    pub fn process_with_disparity(
+        &mut self,
+        frame: &StereoFrame,
+        disparity: &DisparityImage,
+        motion_prior: Option<&Isometry3<f64>>,
+    ) -> Result<FrameReport> {
+        let start = Instant::now();
+        self.check_frame(frame, motion_prior)?;
+        let pixels = frame.width() as usize * frame.height() as usize;
+        if (disparity.width, disparity.height) != (frame.width(), frame.height()) || disparity.data_px.len() != pixels {
+            return Err(Error::InvalidSetting {
+                name: "disparity",
+                message: format!(
+                    "frame {}: the disparity is {}x{} with {} values but the frame is {}x{}",
+                    frame.index,
+                    disparity.width,
+                    disparity.height,
+                    disparity.data_px.len(),
+                    frame.width(),
+                    frame.height()
+                ),
+            });
+        }
+        // A disparity matched ahead (process_with_lookahead) belongs to the matcher's frame.
+        if let Some(ahead) = self.ahead.take() {
+            self.spare_disparity = Some(ahead.disparity);
+        }
+        self.disparity.width = disparity.width;
+        self.disparity.height = disparity.height;
+        self.disparity.data_px.clear();
+        self.disparity.data_px.extend(
+            disparity.data_px.iter().map(|&d| if d.is_finite() && d > 0.0 { d } else { DisparityImage::INVALID }),
+        );
+        self.process_disparity(frame, motion_prior, start, None)
+    }
+
     /// Checks a frame's size and prior before it is processed.
     fn check_frame(&self, frame: &StereoFrame, motion_prior: Option<&Isometry3<f64>>) -> Result<()> {
         if let Some(prior) = motion_prior
@@ -1193,8 +1236,8 @@ mod tests {
             let sim = seq.frame(i).unwrap();
             let truth: Vec<f32> = sim.disparity_px.iter().map(|d| d + shift_px).collect();
             let frame = sim.into_stereo_frame().unwrap();
-            odo.disparity = DisparityImage { width: frame.width(), height: frame.height(), data_px: truth };
-            let report = odo.process_disparity(&frame, None, Instant::now(), None).unwrap();
+            let truth = DisparityImage { width: frame.width(), height: frame.height(), data_px: truth };
+            let report = odo.process_with_disparity(&frame, &truth, None).unwrap();
             let error = (first_inv * seq.poses()[i]).inverse() * report.T_world_camera;
             worst = worst.max(error.translation.vector.norm());
         }
@@ -1338,6 +1381,55 @@ mod tests {
             eprintln!("{preset:?} with exact disparities: worst {:.2} mm", worst * 1e3);
             assert!(worst < 0.004, "{preset:?}: {:.2} mm off with exact disparities", worst * 1e3);
         }
+    }
+
+    #[test]
+    fn a_disparity_given_from_outside_takes_the_matchers_place() {
+        // The matcher's own disparities handed in from outside give the same trajectory as
+        // matching inside, also after a look-ahead was announced for another frame.
+        let config = SimConfig { width: 320, height: 240, seed: 42, ..SimConfig::default() };
+        let seq = Preset::Lateral.sequence(&config).unwrap();
+        let settings = OdometrySettings { loop_closure: false, ..OdometrySettings::default() };
+        let mut inside = StereoOdometry::new(*seq.rig(), settings.clone()).unwrap();
+        let mut outside = StereoOdometry::new(*seq.rig(), settings).unwrap();
+        let frames: Vec<StereoFrame> = (0..8).map(|i| seq.frame(i).unwrap().into_stereo_frame().unwrap()).collect();
+        for (i, frame) in frames.iter().enumerate() {
+            let a = inside.process(frame).unwrap();
+            let mut matched = DisparityImage::new_invalid(0, 0);
+            outside.matcher.compute_into(&frame.left, &frame.right, &mut matched).unwrap();
+            let b = if i == 3 {
+                // Announce frame 5: the disparity matched ahead for it is dropped unused.
+                outside.process_with_lookahead(frame, None, frames.get(5)).unwrap()
+            } else {
+                outside.process_with_disparity(frame, &matched, None).unwrap()
+            };
+            let d = a.T_world_camera.inverse() * b.T_world_camera;
+            assert!(d.translation.vector.norm() < 1e-9 && d.rotation.angle() < 1e-9, "frame {i}: {d}");
+        }
+    }
+
+    #[test]
+    fn a_disparity_of_another_size_is_an_error() {
+        let config = SimConfig { width: 320, height: 240, seed: 42, ..SimConfig::default() };
+        let seq = Preset::Lateral.sequence(&config).unwrap();
+        let mut odo = StereoOdometry::new(*seq.rig(), OdometrySettings::default()).unwrap();
+        let frame = seq.frame(0).unwrap().into_stereo_frame().unwrap();
+        for wrong in
+            [DisparityImage::new_invalid(160, 120), DisparityImage { width: 320, height: 240, data_px: vec![1.0; 7] }]
+        {
+            let err = odo.process_with_disparity(&frame, &wrong, None).unwrap_err();
+            assert!(matches!(err, Error::InvalidSetting { name: "disparity", .. }), "{err}");
+            assert!(err.to_string().contains("320x240"), "{err}");
+        }
+        // Nothing was processed: the frame still goes through, and negative or infinite values
+        // count as invalid rather than as points behind the camera.
+        let mut disparity = DisparityImage { width: 320, height: 240, data_px: seq.frame(0).unwrap().disparity_px };
+        disparity.data_px.iter_mut().take(320 * 40).for_each(|d| *d = -3.0);
+        disparity.data_px.iter_mut().skip(320 * 40).take(320 * 40).for_each(|d| *d = f32::INFINITY);
+        let report = odo.process_with_disparity(&frame, &disparity, None).unwrap();
+        assert_eq!(report.index, 0);
+        assert!(odo.last_cloud().positions.iter().all(|p| p.z > 0.0 && p.z.is_finite()));
+        assert_eq!(odo.trajectory().len(), 1);
     }
 
     #[test]
