@@ -111,3 +111,38 @@ fn run_follows_an_external_odometry_by_frame_index_and_by_time() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("bad.txt"), "{}", String::from_utf8_lossy(&out.stderr));
 }
+
+#[test]
+fn run_takes_disparities_from_a_folder_and_skips_frames_without_one() {
+    // The renderer's exact disparities (`disp_l/`) in place of the matcher's: geometry-only
+    // odometry is then within a millimetre, where matched disparities leave it centimetres off
+    // on this short forward run; a frame whose file is missing is skipped, not fatal.
+    let dir = tempfile::tempdir().unwrap();
+    let seq_dir = dir.path().join("frontal");
+    let seq = seq_dir.to_str().unwrap();
+    slam_rs(&["simulate", "frontal", "--out", seq, "--frames", "16", "--width", "320", "--height", "240", "--json"]);
+    let out = dir.path().join("out");
+    let run = |extra: &[&str]| {
+        let mut args = vec!["run", seq, "--out", out.to_str().unwrap(), "--photometric", "0", "--json"];
+        args.extend_from_slice(extra);
+        slam_rs(&args)
+    };
+    let disp_dir = seq_dir.join("disp_l");
+    let exact = run(&["--disparity-dir", disp_dir.to_str().unwrap()]);
+    let matched = run(&[]);
+    let ate = |r: &serde_json::Value| r["metrics"]["ate"]["translation_m"]["rmse"].as_f64().unwrap();
+    let final_m = |r: &serde_json::Value| r["metrics"]["final_pose"]["translation_m"].as_f64().unwrap();
+    eprintln!("ATE exact {:.5} m, matched {:.5} m", ate(&exact), ate(&matched));
+    assert!(ate(&exact) < 0.001 && final_m(&exact) < 0.002, "exact: ATE {} final {}", ate(&exact), final_m(&exact));
+    assert!(ate(&matched) > 5.0 * ate(&exact), "matched {} vs exact {}", ate(&matched), ate(&exact));
+    assert_eq!(exact["disparity_dir"].as_str(), disp_dir.to_str());
+    assert!(matched["disparity_dir"].is_null());
+
+    std::fs::remove_file(disp_dir.join("000007.pfm")).unwrap();
+    let gap = run(&["--disparity-dir", disp_dir.to_str().unwrap()]);
+    assert_eq!(gap["frames"], 15);
+    let skipped = gap["skipped_frames"].as_array().unwrap();
+    assert_eq!(skipped.len(), 1);
+    assert!(skipped[0].as_str().unwrap().contains("000007.pfm"), "{skipped:?}");
+    assert!(final_m(&gap) < 0.005, "final {}", final_m(&gap));
+}

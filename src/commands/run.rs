@@ -8,6 +8,7 @@ use anyhow::Context;
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
 use serde_json::json;
 use slam_camera::{Pose, Prefetched, StereoSource, Trajectory};
+use slam_disparity::DisparityImage;
 use slam_icp::Method;
 use slam_map::metrics::{EvalSettings, evaluate};
 use slam_map::occupancy::{CellState, OccupancyGrid, OccupancySettings};
@@ -81,6 +82,12 @@ pub struct RunArgs {
     /// fall back to constant velocity.
     #[arg(long)]
     pub odometry: Option<PathBuf>,
+    /// Read each frame's disparity from this folder instead of matching the pair:
+    /// `NNNNNN.pfm` by frame index (left view, pixels; inf, NaN or <= 0 invalid), as a stereo
+    /// camera's own matcher or another algorithm wrote it; `slam-rs simulate` writes the exact
+    /// ones to `disp_l/`. A frame without its file is skipped with a warning.
+    #[arg(long)]
+    pub disparity_dir: Option<PathBuf>,
     /// Also write every frame's cloud as registered (camera frame, before downsampling) to
     /// this folder as `NNNNNN.ply`, e.g. to run another odometry on the same clouds.
     #[arg(long)]
@@ -162,10 +169,25 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
             }
         };
         let prior = motion_prior.as_mut().and_then(|p| p.next_motion(&frame));
-        let next = frames.peek().and_then(|n| n.as_ref().ok());
-        let report = odometry
-            .process_with_lookahead(&frame, prior.as_ref(), next)
-            .with_context(|| format!("frame {}", frame.index))?;
+        let report = match &args.disparity_dir {
+            Some(dir) => {
+                let path = dir.join(format!("{:06}.pfm", frame.index));
+                let disparity = match slam_camera::pfm::read_pfm(&path) {
+                    Ok(image) => DisparityImage { width: image.width, height: image.height, data_px: image.data },
+                    Err(e) => {
+                        bar.suspend(|| eprintln!("warning: skipping frame {}: {e}", frame.index));
+                        skipped.push(e.to_string());
+                        continue;
+                    }
+                };
+                odometry.process_with_disparity(&frame, &disparity, prior.as_ref())
+            }
+            None => {
+                let next = frames.peek().and_then(|n| n.as_ref().ok());
+                odometry.process_with_lookahead(&frame, prior.as_ref(), next)
+            }
+        }
+        .with_context(|| format!("frame {}", frame.index))?;
         if let Some(dir) = &args.export_clouds {
             slam_cloud::io::write_cloud(&dir.join(format!("{:06}.ply", frame.index)), odometry.last_cloud())?;
         }
@@ -233,6 +255,8 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         "input": args.input, "out": args.out, "frames": reports.len(), "skipped_frames": skipped,
         "method": Method::from(args.method).name(), "voxel_m": odometry.voxel_m(),
         "num_disparities": settings.matcher.num_disparities,
+        // Where the disparities came from: null when matched here.
+        "disparity_dir": args.disparity_dir,
         "settings": settings.recorded(),
         "wall_s": wall_s, "frames_per_s": n / wall_s,
         "mean_ms": {
