@@ -9,13 +9,14 @@ use numpy::{PyArray1, PyArray2, PyArray3};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use slam_camera::{Pose, StereoFrame, StereoRig, StereoSource, Trajectory, TrajectoryFormat};
+use slam_disparity::DisparityImage;
 use slam_icp::RobustKernel;
 use slam_map::odometry::{FrameReport, MotionPrior, OdometrySettings, StereoOdometry};
 use slam_map::voxel_map::ExportFilter;
 use slam_map::{EvalSettings, TrajectoryMetrics};
 
 use crate::arrays::{
-    flat_to_array2, frame_image_from_array, pose_from_array, pose_to_array, poses_to_array, vec_to_array1,
+    flat_to_array2, float_image, frame_image_from_array, pose_from_array, pose_to_array, poses_to_array, vec_to_array1,
 };
 use crate::cloud::PyPointCloud;
 use crate::datasets::{PyStereoRig, PyStereoSequence};
@@ -179,7 +180,10 @@ impl PySlam {
     /// `timestamp` defaults to the frame index. `prior` (`(4, 4)`, optional) is an external
     /// odometry's camera motion since the previous frame, `T_previous_current` (wheel odometry,
     /// an IMU): it replaces the constant-velocity prediction (`flags["motion_prior"]`).
-    #[pyo3(signature = (left, right, timestamp=None, prior=None))]
+    /// `disparity` (`(H, W)` float, pixels, optional) is the left view's disparity computed
+    /// elsewhere (a stereo camera's own, another matcher's): it replaces matching the pair;
+    /// values that are not finite and positive are invalid.
+    #[pyo3(signature = (left, right, timestamp=None, prior=None, disparity=None))]
     fn process<'py>(
         &mut self,
         py: Python<'py>,
@@ -187,14 +191,26 @@ impl PySlam {
         right: &Bound<'py, PyAny>,
         timestamp: Option<f64>,
         prior: Option<&Bound<'py, PyAny>>,
+        disparity: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let l = frame_image_from_array(left, "left")?;
         let r = frame_image_from_array(right, "right")?;
         let prior = prior.map(|p| pose_from_array(p, "prior")).transpose()?;
+        let disparity = disparity
+            .filter(|d| !d.is_none())
+            .map(|d| {
+                float_image(d, "disparity").map(|(data_px, width, height)| DisparityImage { width, height, data_px })
+            })
+            .transpose()?;
         let index = self.next_index;
         let frame = StereoFrame::new(index, timestamp.unwrap_or(index as f64), l, r).py()?;
         let odometry = &mut self.inner;
-        let report = py.detach(|| odometry.process_with_prior(&frame, prior.as_ref())).py()?;
+        let report = py
+            .detach(|| match &disparity {
+                Some(d) => odometry.process_with_disparity(&frame, d, prior.as_ref()),
+                None => odometry.process_with_prior(&frame, prior.as_ref()),
+            })
+            .py()?;
         self.next_index += 1;
         report_to_py(py, &report)
     }

@@ -55,6 +55,21 @@ def test_motion_prior_replaces_constant_velocity_across_a_gap():
         slam.process(seq[0].left, seq[0].right, prior=np.full((4, 4), np.nan))
 
 
+def test_process_takes_a_disparity_computed_elsewhere(lateral):
+    # The renderer's exact disparities in place of the matcher's: geometry only, the poses are
+    # then within a millimetre of the truth, several times nearer than with matching.
+    errors = {}
+    for given in (False, True):
+        slam = slam_rs.Slam(lateral.rig, loop_closure=False, photometric=0.0)
+        for f in lateral:
+            slam.process(f.left, f.right, timestamp=f.timestamp, disparity=f.disparity if given else None)
+        errors[given] = slam_rs.evaluate_trajectory(slam.trajectory, lateral.poses)["ate"]["translation_m"]["rmse"]
+    assert errors[True] < 0.001 and errors[False] > 3 * errors[True], errors
+    slam = slam_rs.Slam(lateral.rig)
+    with pytest.raises(slam_rs.InvalidInputError, match="disparity"):
+        slam.process(lateral[0].left, lateral[0].right, disparity=np.ones((24, 32), np.float32))
+
+
 def test_run_takes_an_odometry_file(lateral, tmp_path):
     odometry = tmp_path / "odometry.txt"
     # TUM: matched by the frames' time stamps.

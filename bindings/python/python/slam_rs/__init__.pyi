@@ -377,11 +377,15 @@ class Slam:
         photometric_huber: float = 0.75,
     ) -> None: ...
     def process(self, left: _Image, right: _Image, timestamp: Optional[float] = None,
-                prior: Optional[npt.ArrayLike] = None) -> dict:
+                prior: Optional[npt.ArrayLike] = None,
+                disparity: Optional[npt.ArrayLike] = None) -> dict:
         """Frame report: index, timestamp_s, pose (4, 4), points, fitness, rmse_m, flags, timings.
 
         `prior`: an external odometry's (4, 4) camera motion since the previous frame
-        (T_previous_current), used instead of the constant-velocity prediction."""
+        (T_previous_current), used instead of the constant-velocity prediction.
+        `disparity`: the left view's (H, W) disparity in pixels computed elsewhere (a stereo
+        camera's own, another matcher's), used instead of matching the pair; values that are
+        not finite and positive are invalid."""
     @property
     def trajectory(self) -> npt.NDArray[np.float64]: ...
     @property
