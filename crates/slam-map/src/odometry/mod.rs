@@ -147,6 +147,8 @@ pub struct StereoOdometry {
     frames: Vec<(usize, Isometry3<f64>, f64)>,
     last_pose: Isometry3<f64>,
     velocity: Isometry3<f64>,
+    /// Seconds between the two frames `velocity` was measured over (NaN before that).
+    velocity_interval_s: f64,
     /// Frames registered in a row (0 after a failure): the velocity is measured from 2 on.
     tracked_frames: usize,
     graph: PoseGraph,
@@ -278,6 +280,14 @@ impl CloudStage {
     }
 }
 
+/// Relative change of the frame interval below which constant velocity keeps the measured
+/// motion as it is (time stamp jitter, not a change of rate).
+const RATE_TOLERANCE: f64 = 0.25;
+
+/// Longest stretch of the measured motion over a longer interval (a gap of more frames is
+/// bridged by that many steps' motion, no more).
+const MAX_INTERVAL_RATIO: f64 = 4.0;
+
 /// A uniform number in [0, 1) from a frame and point index (splitmix64).
 fn unit_hash(frame_index: usize, i: usize) -> f32 {
     let mut z = ((frame_index as u64) << 32 ^ i as u64).wrapping_add(0x9E37_79B9_7F4A_7C15);
@@ -387,6 +397,7 @@ impl StereoOdometry {
             frames: Vec::new(),
             last_pose: Isometry3::identity(),
             velocity: Isometry3::identity(),
+            velocity_interval_s: f64::NAN,
             tracked_frames: 0,
             graph: PoseGraph::new(),
             loops: Vec::new(),
@@ -740,6 +751,21 @@ impl StereoOdometry {
         self.process_disparity(frame, motion_prior, start, None)
     }
 
+    /// The constant-velocity motion from the last frame to a frame at `timestamp_s`: the last
+    /// measured motion, stretched over the new interval when that differs from the one it was
+    /// measured over by more than [`RATE_TOLERANCE`] (a dropped or skipped frame, a camera
+    /// whose rate changed), at most [`MAX_INTERVAL_RATIO`] times; time stamp jitter within the
+    /// tolerance keeps the motion as measured.
+    fn constant_velocity_step(&self, timestamp_s: f64) -> Isometry3<f64> {
+        let ratio = self.frames.last().map(|&(_, _, t)| (timestamp_s - t) / self.velocity_interval_s);
+        match ratio {
+            Some(r) if r.is_finite() && r >= 0.0 && (r - 1.0).abs() > RATE_TOLERANCE => {
+                crate::se3::exp(&(crate::se3::log(&self.velocity) * r.min(MAX_INTERVAL_RATIO)))
+            }
+            _ => self.velocity,
+        }
+    }
+
     /// Checks a frame's size and prior before it is processed.
     fn check_frame(&self, frame: &StereoFrame, motion_prior: Option<&Isometry3<f64>>) -> Result<()> {
         if let Some(prior) = motion_prior
@@ -799,7 +825,7 @@ impl StereoOdometry {
         // The predicted motion since the previous frame: the prior when given (the first frame
         // has no previous one), else constant velocity.
         let prior = motion_prior.filter(|_| !self.frames.is_empty());
-        let step = prior.copied().unwrap_or(self.velocity);
+        let step = prior.copied().unwrap_or_else(|| self.constant_velocity_step(frame.timestamp_s));
         let prediction = self.last_pose * step;
         let mut flags = FrameFlags { motion_prior: prior.is_some(), ..FrameFlags::default() };
         let t_cloud = start.elapsed();
@@ -903,6 +929,7 @@ impl StereoOdometry {
         (t_disparity, t_cloud, t_registration): (Duration, Duration, Duration),
     ) -> FrameReport {
         self.velocity = if self.frames.is_empty() { Isometry3::identity() } else { self.last_pose.inverse() * pose };
+        self.velocity_interval_s = self.frames.last().map_or(f64::NAN, |&(_, _, t)| frame.timestamp_s - t);
         self.tracked_frames = if flags.registration_failed { 0 } else { self.tracked_frames + 1 };
         self.last_pose = pose;
         if flags.loop_closure
@@ -1332,6 +1359,32 @@ mod tests {
             "slipping prior: {slipping} m, alone {reckoned_error} m"
         );
         assert!(blind > 0.15, "constant velocity crossed the gap ({blind} m off): the test shows nothing");
+    }
+
+    #[test]
+    fn a_dropped_frame_is_predicted_over_its_interval() {
+        // Frame 5 of the lateral room never arrives: frame 6 comes two intervals after frame 4,
+        // so constant velocity must predict two steps (and frame 7 one step again, from a
+        // motion measured over two intervals). Exact disparities and geometry only, so that
+        // the prediction is what decides: predicted one step, frame 6 landed a step short and
+        // frame 7's correction was rejected as a jump (a failed registration, 0.1 m ATE).
+        let config = SimConfig { width: 320, height: 240, seed: 42, frames: Some(8), ..SimConfig::default() };
+        let seq = Preset::Lateral.sequence(&config).unwrap();
+        let settings = OdometrySettings { loop_closure: false, photometric_weight: 0.0, ..OdometrySettings::default() };
+        let mut odo = StereoOdometry::new(*seq.rig(), settings).unwrap();
+        let first_inv = seq.poses()[0].inverse();
+        let mut worst: f64 = 0.0;
+        for i in (0..8).filter(|&i| i != 5) {
+            let sim = seq.frame(i).unwrap();
+            let (w, h) = (sim.width(), sim.height());
+            let exact = DisparityImage { width: w, height: h, data_px: sim.disparity_px.clone() };
+            let report = odo.process_with_disparity(&sim.into_stereo_frame().unwrap(), &exact, None).unwrap();
+            assert!(!report.flags.registration_failed, "frame {i} failed");
+            let error = (first_inv * seq.poses()[i]).inverse() * report.T_world_camera;
+            worst = worst.max(error.translation.vector.norm());
+        }
+        eprintln!("worst error with frame 5 dropped: {:.2} mm", worst * 1e3);
+        assert!(worst < 0.002, "{:.2} mm off", worst * 1e3);
     }
 
     #[test]
