@@ -281,6 +281,7 @@ fn run_source(
     settings: OdometrySettings,
     max_frames: Option<usize>,
     mut prior: Option<MotionPrior>,
+    disparity_dir: Option<&Path>,
 ) -> slam_map::Result<RunOutput> {
     let ground_truth: Option<Vec<Pose>> = source.ground_truth().map(<[Pose]>::to_vec);
     let mut odometry = StereoOdometry::new(*source.rig(), settings)?;
@@ -293,8 +294,22 @@ fn run_source(
         match item {
             Ok(frame) => {
                 let motion = prior.as_mut().and_then(|p| p.next_motion(&frame));
-                let next = frames.peek().and_then(|n| n.as_ref().ok());
-                reports.push(odometry.process_with_lookahead(&frame, motion.as_ref(), next)?);
+                match disparity_dir {
+                    // As `slam-rs run --disparity-dir`: NNNNNN.pfm by frame index; a frame
+                    // without its file is skipped.
+                    Some(dir) => match slam_camera::pfm::read_pfm(&dir.join(format!("{:06}.pfm", frame.index))) {
+                        Ok(image) => {
+                            let disparity =
+                                DisparityImage { width: image.width, height: image.height, data_px: image.data };
+                            reports.push(odometry.process_with_disparity(&frame, &disparity, motion.as_ref())?);
+                        }
+                        Err(e) => skipped.push(e.to_string()),
+                    },
+                    None => {
+                        let next = frames.peek().and_then(|n| n.as_ref().ok());
+                        reports.push(odometry.process_with_lookahead(&frame, motion.as_ref(), next)?);
+                    }
+                }
             }
             Err(e) => skipped.push(e.to_string()),
         }
@@ -373,10 +388,12 @@ fn open_input(input: &Bound<'_, PyAny>) -> PyResult<Box<dyn StereoSource>> {
 /// term, disparity offset, depth taper, ...), `wall_s`, `frames_per_s`, `skipped_frames`, and `metrics`
 /// (as `evaluate_trajectory`, against the input's ground truth re-anchored at the first frame)
 /// or None. `odometry`: an external odometry's trajectory file (as `slam-rs run --odometry`).
+/// `disparity_dir`: a folder of `NNNNNN.pfm` disparities used instead of matching (as `slam-rs
+/// run --disparity-dir`; frames without one are skipped).
 #[pyfunction]
 #[pyo3(signature = (input, out=None, *, method="gicp", voxel=None, max_depth=None, num_disparities=None,
     loop_closure=true, max_frames=None, huber=0.5, disparity_offset=0.0, depth_taper=0.0, keyframe_overlap=0.0,
-    photometric=100.0, photometric_huber=0.75, odometry=None))]
+    photometric=100.0, photometric_huber=0.75, odometry=None, disparity_dir=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn run<'py>(
     py: Python<'py>,
@@ -395,6 +412,7 @@ pub fn run<'py>(
     photometric: f64,
     photometric_huber: f64,
     odometry: Option<PathBuf>,
+    disparity_dir: Option<PathBuf>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let prior = odometry.as_deref().map(MotionPrior::read).transpose().py()?;
     // Frames are read and decoded on a thread of their own, ahead of the odometry.
@@ -414,7 +432,7 @@ pub fn run<'py>(
     )?;
     let num_disparities = s.matcher.num_disparities;
     let recorded = s.recorded();
-    let result = py.detach(|| run_source(&mut source, s, max_frames, prior)).py()?;
+    let result = py.detach(|| run_source(&mut source, s, max_frames, prior, disparity_dir.as_deref())).py()?;
     if result.reports.is_empty() {
         return Err(invalid(format!("input: no frame could be processed ({} skipped)", result.skipped.len())));
     }

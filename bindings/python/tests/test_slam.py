@@ -70,6 +70,16 @@ def test_process_takes_a_disparity_computed_elsewhere(lateral):
         slam.process(lateral[0].left, lateral[0].right, disparity=np.ones((24, 32), np.float32))
 
 
+def test_run_takes_a_disparity_folder(lateral, tmp_path):
+    lateral.write_kitti(tmp_path / "seq")
+    disparities = tmp_path / "seq" / "disp_l"
+    (disparities / "000005.pfm").unlink()
+    result = slam_rs.run(tmp_path / "seq", disparity_dir=disparities, loop_closure=False, photometric=0.0)
+    assert len(result["per_frame"]) == 7 and len(result["skipped_frames"]) == 1
+    assert "000005.pfm" in result["skipped_frames"][0]
+    assert result["metrics"]["ate"]["translation_m"]["rmse"] < 0.001, result["metrics"]["ate"]
+
+
 def test_run_takes_an_odometry_file(lateral, tmp_path):
     odometry = tmp_path / "odometry.txt"
     # TUM: matched by the frames' time stamps.

@@ -417,9 +417,12 @@ def run(
     photometric: float = 100.0,
     photometric_huber: float = 0.75,
     odometry: Optional[_Path] = None,
+    disparity_dir: Optional[_Path] = None,
 ) -> dict:
     """The whole pipeline over a KITTI/stereo folder, a ROS 2 bag, "sim:<preset>" or a sequence object.
 
     `odometry`: an external odometry's camera trajectory (KITTI file: by frame index; TUM: by
-    time stamp), used as each frame's motion prior, like `slam-rs run --odometry`."""
+    time stamp), used as each frame's motion prior, like `slam-rs run --odometry`.
+    `disparity_dir`: a folder of NNNNNN.pfm disparities used instead of matching, like
+    `slam-rs run --disparity-dir` (frames without one are skipped)."""
 
