@@ -8,7 +8,6 @@ use anyhow::Context;
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
 use serde_json::json;
 use slam_camera::{Pose, Prefetched, StereoSource, Trajectory};
-use slam_disparity::DisparityImage;
 use slam_icp::Method;
 use slam_map::metrics::{EvalSettings, evaluate};
 use slam_map::occupancy::{CellState, OccupancyGrid, OccupancySettings};
@@ -172,8 +171,8 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         let report = match &args.disparity_dir {
             Some(dir) => {
                 let path = dir.join(format!("{:06}.pfm", frame.index));
-                let disparity = match slam_camera::pfm::read_pfm(&path) {
-                    Ok(image) => DisparityImage { width: image.width, height: image.height, data_px: image.data },
+                let disparity = match slam_disparity::read_disparity_pfm(&path) {
+                    Ok(disparity) => disparity,
                     Err(e) => {
                         bar.suspend(|| eprintln!("warning: skipping frame {}: {e}", frame.index));
                         skipped.push(e.to_string());

@@ -297,10 +297,9 @@ fn run_source(
                 match disparity_dir {
                     // As `slam-rs run --disparity-dir`: NNNNNN.pfm by frame index; a frame
                     // without its file is skipped.
-                    Some(dir) => match slam_camera::pfm::read_pfm(&dir.join(format!("{:06}.pfm", frame.index))) {
-                        Ok(image) => {
-                            let disparity =
-                                DisparityImage { width: image.width, height: image.height, data_px: image.data };
+                    Some(dir) => match slam_disparity::read_disparity_pfm(&dir.join(format!("{:06}.pfm", frame.index)))
+                    {
+                        Ok(disparity) => {
                             reports.push(odometry.process_with_disparity(&frame, &disparity, motion.as_ref())?);
                         }
                         Err(e) => skipped.push(e.to_string()),

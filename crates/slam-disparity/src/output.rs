@@ -33,6 +33,14 @@ pub fn write_disparity_pfm(path: &Path, disparity: &DisparityImage) -> Result<()
     Ok(())
 }
 
+/// Reads a disparity written as PFM ([`write_disparity_pfm`], Middlebury, `slam-rs simulate`'s
+/// `disp_l/`): infinite, NaN and non-positive values become invalid (NaN).
+pub fn read_disparity_pfm(path: &Path) -> Result<DisparityImage> {
+    let image = slam_camera::pfm::read_pfm(path)?;
+    let data_px = image.data.into_iter().map(|d| if d.is_finite() && d > 0.0 { d } else { f32::NAN }).collect();
+    Ok(DisparityImage { width: image.width, height: image.height, data_px })
+}
+
 /// Reads a scaled-integer disparity map (8- or 16-bit PNG/PGM: disparity = value / `scale`, e.g. 16 for
 /// Tsukuba, 4 for Cones/Teddy). A stored 0 means "unknown" and becomes NaN.
 pub fn load_scaled_disparity(path: &Path, scale: f32) -> Result<Vec<f32>> {
@@ -68,6 +76,12 @@ mod tests {
         write_disparity_pfm(&pfm, &d).unwrap();
         let back = slam_camera::pfm::read_pfm(&pfm).unwrap();
         assert_eq!(back.data, vec![0.0, f32::INFINITY, 64.0]);
+        // Read back as a disparity: 0 and +inf are invalid, the rest as written.
+        let read = read_disparity_pfm(&pfm).unwrap();
+        assert_eq!((read.width, read.height), (3, 1));
+        assert!(read.data_px[0].is_nan() && read.data_px[1].is_nan());
+        assert_eq!(read.data_px[2], 64.0);
+        assert!(matches!(read_disparity_pfm(&dir.path().join("missing.pfm")), Err(Error::Camera(_))));
 
         let png = dir.path().join("gt.png");
         image::GrayImage::from_raw(3, 1, vec![0u8, 40, 255]).unwrap().save(&png).unwrap();
