@@ -268,6 +268,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         "keyframes": odometry.keyframes().len(), "loop_closures": odometry.loop_closures(),
         "failed_registrations": reports.iter().filter(|r| r.flags.registration_failed).count(),
         "motion_prior_frames": reports.iter().filter(|r| r.flags.motion_prior).count(),
+        "not_converged_frames": reports.iter().filter(|r| r.flags.not_converged).count(),
         "map_points": map_cloud.len(), "map_voxels": voxel_map.voxel_count(), "map_memory_bytes": voxel_map.memory_bytes(),
         "metrics": metrics,
     });

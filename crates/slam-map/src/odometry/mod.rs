@@ -62,6 +62,9 @@ pub struct FrameFlags {
     pub degenerate: bool,
     /// Too few inliers.
     pub low_fitness: bool,
+    /// The registration stopped at its iteration cap before its steps fell below the
+    /// convergence thresholds; its pose is still used unless another check failed.
+    pub not_converged: bool,
     /// The frame became a keyframe.
     pub keyframe: bool,
     /// A loop closure was accepted at this frame and the pose graph optimised.
@@ -877,6 +880,7 @@ impl StereoOdometry {
                 flags.degenerate = reg.degenerate;
                 condition_ratio = reg.condition_ratio;
                 flags.low_fitness = reg.low_fitness;
+                flags.not_converged = !reg.converged;
                 let plausible = (prediction.inverse() * reg.T_target_source).translation.vector.norm()
                     < 10.0 * f64::from(voxel_m) + 2.0 * step.translation.vector.norm();
                 if reg.degenerate || reg.low_fitness || !plausible {
@@ -1385,6 +1389,23 @@ mod tests {
         }
         eprintln!("worst error with frame 5 dropped: {:.2} mm", worst * 1e3);
         assert!(worst < 0.002, "{:.2} mm off", worst * 1e3);
+    }
+
+    #[test]
+    fn a_registration_stopped_at_its_iteration_cap_is_flagged() {
+        // One iteration cannot meet the convergence thresholds from a constant-velocity start:
+        // every registered frame says so, and the pose is still used (nothing failed).
+        let config = SimConfig { width: 320, height: 240, seed: 42, ..SimConfig::default() };
+        let seq = Preset::Lateral.sequence(&config).unwrap();
+        for (max_iterations, capped) in [(1, true), (30, false)] {
+            let settings = OdometrySettings { loop_closure: false, max_iterations, ..OdometrySettings::default() };
+            let mut odo = StereoOdometry::new(*seq.rig(), settings).unwrap();
+            let flags: Vec<FrameFlags> = (0..6)
+                .map(|i| odo.process(&seq.frame(i).unwrap().into_stereo_frame().unwrap()).unwrap().flags)
+                .collect();
+            assert!(!flags[0].not_converged, "the first frame has nothing to register to");
+            assert!(flags[1..].iter().all(|f| f.not_converged == capped && !f.registration_failed), "{flags:?}");
+        }
     }
 
     #[test]
