@@ -170,7 +170,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         let prior = motion_prior.as_mut().and_then(|p| p.next_motion(&frame));
         let report = match &args.disparity_dir {
             Some(dir) => {
-                let path = dir.join(format!("{:06}.pfm", frame.index));
+                let path = slam_disparity::indexed_disparity_path(dir, frame.index);
                 let disparity = match slam_disparity::read_disparity_pfm(&path) {
                     Ok(disparity) => disparity,
                     Err(e) => {

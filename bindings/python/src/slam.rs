@@ -297,8 +297,10 @@ fn run_source(
                 match disparity_dir {
                     // As `slam-rs run --disparity-dir`: NNNNNN.pfm by frame index; a frame
                     // without its file is skipped.
-                    Some(dir) => match slam_disparity::read_disparity_pfm(&dir.join(format!("{:06}.pfm", frame.index)))
-                    {
+                    Some(dir) => match slam_disparity::read_disparity_pfm(&slam_disparity::indexed_disparity_path(
+                        dir,
+                        frame.index,
+                    )) {
                         Ok(disparity) => {
                             reports.push(odometry.process_with_disparity(&frame, &disparity, motion.as_ref())?);
                         }

@@ -23,5 +23,5 @@ pub use input::{GrayView, StereoInput};
 pub use kernel::SimdPath;
 pub use matcher::Matcher;
 pub use metrics::{DisparityMetrics, evaluate};
-pub use output::{colorize, load_scaled_disparity, read_disparity_pfm, write_disparity_pfm};
+pub use output::{colorize, indexed_disparity_path, load_scaled_disparity, read_disparity_pfm, write_disparity_pfm};
 pub use params::{MatcherParams, Prefilter, SpeckleFilter, Subpixel};

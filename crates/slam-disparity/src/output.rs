@@ -41,6 +41,12 @@ pub fn read_disparity_pfm(path: &Path) -> Result<DisparityImage> {
     Ok(DisparityImage { width: image.width, height: image.height, data_px })
 }
 
+/// The file of frame `index` in a folder of per-frame disparities: `dir/NNNNNN.pfm` (what
+/// `slam-rs run --disparity-dir` reads).
+pub fn indexed_disparity_path(dir: &Path, index: usize) -> std::path::PathBuf {
+    dir.join(format!("{index:06}.pfm"))
+}
+
 /// Reads a scaled-integer disparity map (8- or 16-bit PNG/PGM: disparity = value / `scale`, e.g. 16 for
 /// Tsukuba, 4 for Cones/Teddy). A stored 0 means "unknown" and becomes NaN.
 pub fn load_scaled_disparity(path: &Path, scale: f32) -> Result<Vec<f32>> {
@@ -82,6 +88,7 @@ mod tests {
         assert!(read.data_px[0].is_nan() && read.data_px[1].is_nan());
         assert_eq!(read.data_px[2], 64.0);
         assert!(matches!(read_disparity_pfm(&dir.path().join("missing.pfm")), Err(Error::Camera(_))));
+        assert_eq!(indexed_disparity_path(Path::new("d"), 7), Path::new("d").join("000007.pfm"));
 
         let png = dir.path().join("gt.png");
         image::GrayImage::from_raw(3, 1, vec![0u8, 40, 255]).unwrap().save(&png).unwrap();

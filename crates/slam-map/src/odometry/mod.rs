@@ -150,8 +150,6 @@ pub struct StereoOdometry {
     frames: Vec<(usize, Isometry3<f64>, f64)>,
     last_pose: Isometry3<f64>,
     velocity: Isometry3<f64>,
-    /// Seconds between the two frames `velocity` was measured over (NaN before that).
-    velocity_interval_s: f64,
     /// Frames registered in a row (0 after a failure): the velocity is measured from 2 on.
     tracked_frames: usize,
     graph: PoseGraph,
@@ -400,7 +398,6 @@ impl StereoOdometry {
             frames: Vec::new(),
             last_pose: Isometry3::identity(),
             velocity: Isometry3::identity(),
-            velocity_interval_s: f64::NAN,
             tracked_frames: 0,
             graph: PoseGraph::new(),
             loops: Vec::new(),
@@ -760,7 +757,11 @@ impl StereoOdometry {
     /// whose rate changed), at most [`MAX_INTERVAL_RATIO`] times; time stamp jitter within the
     /// tolerance keeps the motion as measured.
     fn constant_velocity_step(&self, timestamp_s: f64) -> Isometry3<f64> {
-        let ratio = self.frames.last().map(|&(_, _, t)| (timestamp_s - t) / self.velocity_interval_s);
+        // `velocity` is the motion between the last two processed frames.
+        let ratio = match self.frames.as_slice() {
+            [.., (_, _, before), (_, _, last)] => Some((timestamp_s - last) / (last - before)),
+            _ => None,
+        };
         match ratio {
             Some(r) if r.is_finite() && r >= 0.0 && (r - 1.0).abs() > RATE_TOLERANCE => {
                 crate::se3::exp(&(crate::se3::log(&self.velocity) * r.min(MAX_INTERVAL_RATIO)))
@@ -933,7 +934,6 @@ impl StereoOdometry {
         (t_disparity, t_cloud, t_registration): (Duration, Duration, Duration),
     ) -> FrameReport {
         self.velocity = if self.frames.is_empty() { Isometry3::identity() } else { self.last_pose.inverse() * pose };
-        self.velocity_interval_s = self.frames.last().map_or(f64::NAN, |&(_, _, t)| frame.timestamp_s - t);
         self.tracked_frames = if flags.registration_failed { 0 } else { self.tracked_frames + 1 };
         self.last_pose = pose;
         if flags.loop_closure
