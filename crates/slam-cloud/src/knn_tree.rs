@@ -170,6 +170,46 @@ impl KnnBuffer {
     }
 }
 
+/// The best candidates a tree search keeps: the bound a candidate must beat, and how one that
+/// beats it is taken in.
+trait Candidates {
+    /// Squared distance a candidate must beat.
+    fn worst(&self) -> f32;
+    /// Takes in a candidate nearer than [`Candidates::worst`].
+    fn insert(&mut self, distance_sq: f32, item: u32);
+}
+
+impl Candidates for KnnBuffer {
+    #[inline]
+    fn worst(&self) -> f32 {
+        KnnBuffer::worst(self)
+    }
+
+    #[inline]
+    fn insert(&mut self, distance_sq: f32, item: u32) {
+        KnnBuffer::insert(self, distance_sq, item);
+    }
+}
+
+/// The single nearest candidate so far (a 1-NN search needs no buffer).
+#[derive(Debug, Clone, Copy)]
+struct NearestOne {
+    distance_sq: f32,
+    item: u32,
+}
+
+impl Candidates for NearestOne {
+    #[inline]
+    fn worst(&self) -> f32 {
+        self.distance_sq
+    }
+
+    #[inline]
+    fn insert(&mut self, distance_sq: f32, item: u32) {
+        *self = Self { distance_sq, item };
+    }
+}
+
 /// Reusable buffers of one rayon task answering query groups ([`KnnTree::map_all`]).
 #[derive(Debug, Default)]
 struct GroupScratch {
@@ -410,6 +450,15 @@ impl KnnTree {
         out.extend(buf.found().map(|(d, i)| Neighbour { index: self.input_index(i), distance_sq_m2: d }));
     }
 
+    /// The indexed point nearest to `query` among those strictly nearer than `bound_sq`
+    /// (squared): `(input index, squared distance)`, or `None` when there is none. Allocation-
+    /// free; a tight bound (a candidate already known) prunes most of the tree.
+    pub fn nearest_below(&self, query: [f32; 3], bound_sq: f32) -> Option<(usize, f32)> {
+        let mut best = NearestOne { distance_sq: bound_sq, item: u32::MAX };
+        self.search_from(0, query, 0.0, [0.0; 3], &mut best);
+        (best.item != u32::MAX).then(|| (self.input_index(best.item), best.distance_sq))
+    }
+
     #[inline]
     fn input_index(&self, leaf_index: u32) -> usize {
         self.original.get(leaf_index as usize).map_or(usize::MAX, |&i| i as usize)
@@ -606,7 +655,7 @@ impl KnnTree {
 
     /// Offers the points of leaf `n` to the buffer.
     #[inline]
-    fn scan_leaf(&self, n: Node, q: [f32; 3], buf: &mut KnnBuffer) {
+    fn scan_leaf<B: Candidates>(&self, n: Node, q: [f32; 3], buf: &mut B) {
         let (start, end) = (n.left as usize, n.right as usize);
         let (Some(xs), Some(ys), Some(zs)) =
             (self.xs.get(start..end), self.ys.get(start..end), self.zs.get(start..end))
@@ -629,7 +678,7 @@ impl KnnTree {
 
     /// Depth-first search below `node` (at squared distance `min_dist` from the query, with
     /// per-axis `offsets` to the cell), nearer child first, with an explicit stack.
-    fn search_from(&self, node: u32, q: [f32; 3], min_dist: f32, offsets: [f32; 3], buf: &mut KnnBuffer) {
+    fn search_from<B: Candidates>(&self, node: u32, q: [f32; 3], min_dist: f32, offsets: [f32; 3], buf: &mut B) {
         const STACK: usize = 48;
         let mut stack = [(0u32, 0.0f32, [0.0f32; 3]); STACK];
         let mut depth = 0usize;
@@ -850,6 +899,24 @@ mod tests {
         let tree = KnnTree::build(&small).unwrap();
         assert!(tree.map_all(10, 0, |_, nbrs| nbrs.len()).iter().all(|&n| n == 7));
         assert!(tree.map_all(0, 1, |_, nbrs| nbrs.len()).iter().all(|&n| n == 0));
+    }
+
+    #[test]
+    fn nearest_below_is_the_nearest_inside_the_bound() {
+        let mut points = cloud(5_000, 31);
+        points[17] = Point3::new(f32::NAN, 0.0, 0.0);
+        let tree = KnnTree::build(&points).unwrap();
+        let queries = cloud(500, 32).into_iter().map(|q| q + nalgebra::Vector3::new(0.3, -0.2, 0.4));
+        for (n, q) in queries.enumerate() {
+            let nearest = brute(&points, &q, 1)[0];
+            let (i, d2) = tree.nearest_below([q.x, q.y, q.z], f32::INFINITY).unwrap();
+            assert_eq!(d2, nearest, "query {n}");
+            assert_eq!((points[i] - q).norm_squared(), d2, "query {n}: the index matches the distance");
+            // A bound just above the answer keeps it; one at the answer (strict) or below has none.
+            assert_eq!(tree.nearest_below([q.x, q.y, q.z], nearest.next_up()).map(|r| r.1), Some(nearest));
+            assert_eq!(tree.nearest_below([q.x, q.y, q.z], nearest), None, "query {n}");
+            assert_eq!(tree.nearest_below([q.x, q.y, q.z], 0.5 * nearest), None, "query {n}");
+        }
     }
 
     #[test]

@@ -38,7 +38,7 @@ pub fn knn_covariances_and_neighbourhoods(
         (covariance(nbrs), listed(nbrs, k))
     });
     let (covs, lists): (Vec<_>, Vec<_>) = both.into_iter().unzip();
-    (covs, Some(Neighbourhoods::collect(k, points.len(), lists)))
+    (covs, Some(Neighbourhoods::collect(k, points.len(), lists, Some(knn))))
 }
 
 /// Regularised covariance `V diag(1, 1, eps) V^T = I - (1 - eps) n n^T` and unit normal `n`

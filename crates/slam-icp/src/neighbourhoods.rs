@@ -31,6 +31,18 @@ pub struct Neighbourhoods {
     pub indices: Vec<u32>,
     /// Per point, the squared distance to its farthest listed neighbour (0: no list).
     pub reach_sq: Vec<f32>,
+    /// The k-NN tree the lists came from (over the same points, in the same order): answers,
+    /// bounded by the walk's best candidate, the queries the lists cannot prove.
+    pub tree: Option<slam_cloud::KnnTree>,
+}
+
+/// Where a walk through the lists ended: `(index, squared distance)` of its best candidate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Walk {
+    /// The candidate is the exact nearest point.
+    Proven((u32, f32)),
+    /// The nearest point may be another, but it is no farther than the candidate.
+    Unproven((u32, f32)),
 }
 
 /// Squared distance from `query` to `p`, summed as kiddo sums it, so that a pair found here has
@@ -49,12 +61,17 @@ impl Neighbourhoods {
         }
         let knn = slam_cloud::KnnTree::build(points).ok()?;
         let lists = knn.map_all(k, (0.0f32, [u32::MAX; MAX_LISTED]), |_, nbrs| listed(nbrs, k));
-        Some(Self::collect(k, points.len(), lists))
+        Some(Self::collect(k, points.len(), lists, Some(knn)))
     }
 
-    /// Lists from one `(reach, list)` per point, in point order.
-    pub(crate) fn collect(k: usize, n: usize, lists: impl IntoIterator<Item = (f32, [u32; MAX_LISTED])>) -> Self {
-        let mut hoods = Self { k, indices: Vec::with_capacity(n * k), reach_sq: Vec::with_capacity(n) };
+    /// Lists from one `(reach, list)` per point, in point order, and the tree they came from.
+    pub(crate) fn collect(
+        k: usize,
+        n: usize,
+        lists: impl IntoIterator<Item = (f32, [u32; MAX_LISTED])>,
+        tree: Option<slam_cloud::KnnTree>,
+    ) -> Self {
+        let mut hoods = Self { k, indices: Vec::with_capacity(n * k), reach_sq: Vec::with_capacity(n), tree };
         for (reach, list) in lists {
             hoods.reach_sq.push(reach);
             hoods.indices.extend_from_slice(&list[..k.min(MAX_LISTED)]);
@@ -68,6 +85,31 @@ impl Neighbourhoods {
     /// searches the tree then).
     #[inline]
     pub fn nearest_from(&self, points: &[Point3<f32>], query: &[f32; 3], start: (u32, f32)) -> Option<(u32, f32)> {
+        match self.walk(points, query, start)? {
+            Walk::Proven(found) => Some(found),
+            Walk::Unproven(_) => None,
+        }
+    }
+
+    /// The exact nearest of `points` to `query`: through the lists from `start` (see
+    /// [`Self::nearest_from`]), and where they cannot prove it, through [`Self::tree`] bounded by
+    /// the walk's best candidate. `None` without a tree for a query the lists cannot answer, or
+    /// for a `start` outside the lists.
+    #[inline]
+    pub fn nearest(&self, points: &[Point3<f32>], query: &[f32; 3], start: (u32, f32)) -> Option<(u32, f32)> {
+        match self.walk(points, query, start)? {
+            Walk::Proven(found) => Some(found),
+            Walk::Unproven(best) => {
+                let tree = self.tree.as_ref()?;
+                Some(tree.nearest_below(*query, best.1).map_or(best, |(i, d2)| (i as u32, d2)))
+            }
+        }
+    }
+
+    /// Steps from `start` to the nearest listed point while the distance test fails (see the
+    /// module documentation); `None` for a `start` outside the lists.
+    #[inline]
+    pub fn walk(&self, points: &[Point3<f32>], query: &[f32; 3], start: (u32, f32)) -> Option<Walk> {
         let mut at = start;
         for _ in 0..MAX_STEPS {
             let i = at.0 as usize;
@@ -83,14 +125,14 @@ impl Neighbourhoods {
                 }
             }
             if proven {
-                return Some(best);
+                return Some(Walk::Proven(best));
             }
             if best.0 == at.0 {
-                return None;
+                return Some(Walk::Unproven(best));
             }
             at = best;
         }
-        None
+        Some(Walk::Unproven(at))
     }
 }
 

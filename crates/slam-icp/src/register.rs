@@ -300,7 +300,7 @@ fn iterate(
                     (Some(own), Some(previous)) if previous.1 < own.1 => previous,
                     (own, previous) => own.or(previous)?,
                 };
-                h.nearest_from(tgt_pts, &query, start)
+                h.nearest(tgt_pts, &query, start)
             });
             let (idx, d2) = match kept {
                 Some(found) => found,

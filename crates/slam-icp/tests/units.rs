@@ -149,7 +149,7 @@ fn kd_tree_nearest_matches_brute_force() {
 }
 
 #[test]
-fn neighbour_lists_give_the_exact_nearest_or_defer_to_the_tree() {
+fn neighbour_lists_give_the_exact_nearest_or_defer_to_their_tree() {
     let cloud = bumpy_surface(50, 9);
     let points = &cloud.positions;
     let (_, lists) = slam_icp::covariance::knn_covariances_and_neighbourhoods(points, 10, true);
@@ -182,6 +182,9 @@ fn neighbour_lists_give_the_exact_nearest_or_defer_to_the_tree() {
             near_answered += usize::from(spread < 0.1 && hint as usize == at);
         }
         near_asked += usize::from(spread < 0.1 && hint as usize == at);
+        // With the tree behind the lists every query is answered, exactly.
+        let (idx, d2) = lists.nearest(points, &query, start).expect("lists with their tree answer every query");
+        assert_eq!((d2, idx as usize), brute, "round {round}: the nearest point through lists and tree");
     }
     // Not vacuous: queries near their hint's point are answered without the tree.
     assert!(near_answered * 10 > near_asked * 9, "{near_answered} of {near_asked} near queries answered");
