@@ -6,6 +6,33 @@
 
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 
+/// GICP information of a pair, `(C_t + R C_s R^T)^-1`, from the target and source covariances
+/// (symmetric; read and written through their upper triangles), or `None` when the combined
+/// covariance is singular (or not finite).
+#[inline]
+pub fn combined_information(
+    r: &Matrix3<f64>,
+    source_cov: &Matrix3<f32>,
+    target_cov: &Matrix3<f32>,
+) -> Option<Matrix3<f64>> {
+    let s = source_cov.cast::<f64>();
+    let rs = r * s;
+    // Upper triangle of C = C_t + (R C_s) R^T.
+    let c = |i: usize, j: usize| {
+        f64::from(target_cov[(i, j)]) + rs[(i, 0)] * r[(j, 0)] + rs[(i, 1)] * r[(j, 1)] + rs[(i, 2)] * r[(j, 2)]
+    };
+    let (a, b, cc, d, e, f) = (c(0, 0), c(0, 1), c(0, 2), c(1, 1), c(1, 2), c(2, 2));
+    // Cofactors of the symmetric matrix [[a, b, cc], [b, d, e], [cc, e, f]].
+    let (i00, i01, i02) = (d * f - e * e, cc * e - b * f, b * e - cc * d);
+    let det = a * i00 + b * i01 + cc * i02;
+    if det == 0.0 || !det.is_finite() {
+        return None;
+    }
+    let inv = 1.0 / det;
+    let (i11, i12, i22) = (a * f - cc * cc, b * cc - a * e, a * d - b * b);
+    Some(Matrix3::new(i00, i01, i02, i01, i11, i12, i02, i12, i22) * inv)
+}
+
 /// Sums of one chunk of pairs: normal equations and residual statistics.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Normal {
@@ -103,25 +130,49 @@ impl Normal {
         self.b += j * (w * r);
     }
 
-    /// Plane-to-plane (GICP): residual `e = p' - p`, information `m` (3x3, symmetric).
+    /// Plane-to-plane (GICP): residual `e = p' - p`, information `m` (3x3, symmetric; only
+    /// its upper triangle is read).
     #[inline]
     pub fn add_mahalanobis(&mut self, p_moved: &Vector3<f64>, e: &Vector3<f64>, m: &Matrix3<f64>, w: f64) {
-        // J = [A | I] with A = -[p']x.  J^T M J = [[A^T M A, A^T M], [M A, M]].
-        let a = -p_moved.cross_matrix();
-        let ma = m * a;
-        let atma = a.transpose() * ma;
-        let atm = a.transpose() * m;
-        for c in 0..3 {
-            for r in 0..=c {
-                self.h[(r, c)] += w * atma[(r, c)];
-                self.h[(r + 3, c + 3)] += w * m[(r, c)];
-            }
-            for r in 0..3 {
-                self.h[(r, c + 3)] += w * atm[(r, c)];
-            }
+        // J = [A | I] with A = -[p']x, so J^T M J = [[A^T M A, A^T M], [M A, M]] and
+        // J^T M e = [A^T M e; M e]. Written out on the skew structure (A v = v x p',
+        // A^T v = p' x v), which skips the multiplications by A's zeros.
+        let (x, y, z) = (p_moved.x, p_moved.y, p_moved.z);
+        let (m00, m01, m02, m11, m12, m22) = (m[(0, 0)], m[(0, 1)], m[(0, 2)], m[(1, 1)], m[(1, 2)], m[(2, 2)]);
+        // Columns of M A: M (e_j x p'), with e_x x p' = (0, -z, y), e_y x p' = (z, 0, -x),
+        // e_z x p' = (-y, x, 0).
+        let ma0 = Vector3::new(m02 * y - m01 * z, m12 * y - m11 * z, m22 * y - m12 * z);
+        let ma1 = Vector3::new(m00 * z - m02 * x, m01 * z - m12 * x, m02 * z - m22 * x);
+        let ma2 = Vector3::new(m01 * x - m00 * y, m11 * x - m01 * y, m12 * x - m02 * y);
+        // A^T M A column j = p' x (M A)_j (upper triangle only).
+        let c0 = p_moved.cross(&ma0);
+        let c1 = p_moved.cross(&ma1);
+        let c2 = p_moved.cross(&ma2);
+        let h = &mut self.h;
+        h[(0, 0)] += w * c0.x;
+        h[(0, 1)] += w * c1.x;
+        h[(1, 1)] += w * c1.y;
+        h[(0, 2)] += w * c2.x;
+        h[(1, 2)] += w * c2.y;
+        h[(2, 2)] += w * c2.z;
+        // Upper-right block A^T M = (M A)^T: row r is column r of M A.
+        for (r, col) in [ma0, ma1, ma2].iter().enumerate() {
+            h[(r, 3)] += w * col.x;
+            h[(r, 4)] += w * col.y;
+            h[(r, 5)] += w * col.z;
         }
-        let me = m * e;
-        let ate = a.transpose() * me;
+        h[(3, 3)] += w * m00;
+        h[(3, 4)] += w * m01;
+        h[(4, 4)] += w * m11;
+        h[(3, 5)] += w * m02;
+        h[(4, 5)] += w * m12;
+        h[(5, 5)] += w * m22;
+        let me = Vector3::new(
+            m00 * e.x + m01 * e.y + m02 * e.z,
+            m01 * e.x + m11 * e.y + m12 * e.z,
+            m02 * e.x + m12 * e.y + m22 * e.z,
+        );
+        let ate = p_moved.cross(&me);
         self.b[0] += w * ate.x;
         self.b[1] += w * ate.y;
         self.b[2] += w * ate.z;
@@ -139,5 +190,62 @@ impl Normal {
             }
         }
         h
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Matrix3x6, Rotation3};
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn random_vector(rng: &mut ChaCha8Rng, scale: f64) -> Vector3<f64> {
+        Vector3::new(rng.random_range(-scale..scale), rng.random_range(-scale..scale), rng.random_range(-scale..scale))
+    }
+
+    /// A random symmetric positive definite matrix.
+    fn random_spd(rng: &mut ChaCha8Rng) -> Matrix3<f64> {
+        let a = Matrix3::from_fn(|_, _| rng.random_range(-1.0..1.0));
+        a * a.transpose() + Matrix3::identity() * 1e-2
+    }
+
+    #[test]
+    fn mahalanobis_terms_equal_the_explicit_jacobian_products() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for _ in 0..200 {
+            let (p, e) = (random_vector(&mut rng, 30.0), random_vector(&mut rng, 0.5));
+            let m = random_spd(&mut rng);
+            let w = rng.random_range(0.1..2.0);
+            let mut fast = Normal::default();
+            fast.add_mahalanobis(&p, &e, &m, w);
+            // J = [-[p]x | I], H = w J^T M J, b = w J^T M e.
+            let mut j = Matrix3x6::zeros();
+            j.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-p.cross_matrix()));
+            j.fixed_view_mut::<3, 3>(0, 3).copy_from(&Matrix3::identity());
+            let h = j.transpose() * m * j * w;
+            let b = j.transpose() * m * e * w;
+            let scale = h.abs().max();
+            assert!((fast.symmetric_h() - h).abs().max() < 1e-12 * scale, "{} vs {h}", fast.symmetric_h());
+            assert!((fast.b - b).abs().max() < 1e-12 * scale);
+        }
+    }
+
+    #[test]
+    fn combined_information_is_the_inverse_of_the_rotated_sum() {
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        for _ in 0..200 {
+            let r = *Rotation3::new(random_vector(&mut rng, 3.0)).matrix();
+            let (cs, ct) = (random_spd(&mut rng).cast::<f32>(), random_spd(&mut rng).cast::<f32>());
+            let m = combined_information(&r, &cs, &ct).unwrap();
+            let c = ct.cast::<f64>() + r * cs.cast::<f64>() * r.transpose();
+            assert!((m * c - Matrix3::identity()).abs().max() < 1e-9, "{}", m * c);
+            assert_eq!(m, m.transpose());
+        }
+        // A singular sum has no information.
+        let zero = Matrix3::<f32>::zeros();
+        assert!(combined_information(&Matrix3::identity(), &zero, &zero).is_none());
+        let nan = Matrix3::<f32>::from_element(f32::NAN);
+        assert!(combined_information(&Matrix3::identity(), &nan, &zero).is_none());
     }
 }

@@ -5,7 +5,7 @@ use crate::degeneracy::analyse;
 use crate::error::{Error, Result};
 use crate::hsi::hs_difference;
 use crate::kdtree::KdTree3;
-use crate::linearise::Normal;
+use crate::linearise::{Normal, combined_information};
 use crate::neighbourhoods::distance_sq;
 use crate::photometric::{PhotometricInputs, iteration_kernel};
 use crate::prepare::{Level, PreparedCloud};
@@ -418,8 +418,7 @@ fn iterate(
                     else {
                         continue;
                     };
-                    let c = ct.cast::<f64>() + r * cs.cast::<f64>() * r.transpose();
-                    let Some(m) = c.try_inverse() else { continue };
+                    let Some(m) = combined_information(&r, cs, ct) else { continue };
                     w *= kernel.weight(d2);
                     nrm.add_mahalanobis(&moved, &e, &m, w);
                 }
