@@ -138,6 +138,7 @@ fn run_takes_disparities_from_a_folder_and_skips_frames_without_one() {
     assert_eq!(exact["disparity_dir"].as_str(), disp_dir.to_str());
     assert!(matched["disparity_dir"].is_null());
 
+    let frame7 = slam_disparity::read_disparity_pfm(&disp_dir.join("000007.pfm")).unwrap();
     std::fs::remove_file(disp_dir.join("000007.pfm")).unwrap();
     let gap = run(&["--disparity-dir", disp_dir.to_str().unwrap()]);
     assert_eq!(gap["frames"], 15);
@@ -145,4 +146,11 @@ fn run_takes_disparities_from_a_folder_and_skips_frames_without_one() {
     assert_eq!(skipped.len(), 1);
     assert!(skipped[0].as_str().unwrap().contains("000007.pfm"), "{skipped:?}");
     assert!(final_m(&gap) < 0.005, "final {}", final_m(&gap));
+
+    // The same frame as a 16-bit PNG (KITTI convention, 1/256 px steps) fills the gap.
+    slam_disparity::write_disparity_png16(&disp_dir.join("000007.png"), &frame7).unwrap();
+    let png = run(&["--disparity-dir", disp_dir.to_str().unwrap()]);
+    assert_eq!(png["frames"], 16);
+    assert!(png["skipped_frames"].as_array().is_none_or(|s| s.is_empty()), "{}", png["skipped_frames"]);
+    assert!(ate(&png) < 0.001, "ATE {}", ate(&png));
 }

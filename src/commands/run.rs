@@ -82,9 +82,10 @@ pub struct RunArgs {
     #[arg(long)]
     pub odometry: Option<PathBuf>,
     /// Read each frame's disparity from this folder instead of matching the pair:
-    /// `NNNNNN.pfm` by frame index (left view, pixels; inf, NaN or <= 0 invalid), as a stereo
-    /// camera's own matcher or another algorithm wrote it; `slam-rs simulate` writes the exact
-    /// ones to `disp_l/`. A frame without its file is skipped with a warning.
+    /// `NNNNNN.pfm` by frame index (left view, pixels; inf, NaN or <= 0 invalid), or where there
+    /// is none `NNNNNN.png` (16-bit grey, value / 256, 0 invalid: the KITTI convention), as a
+    /// stereo camera's own matcher or another algorithm wrote it; `slam-rs simulate` writes the
+    /// exact ones to `disp_l/`. A frame without its file is skipped with a warning.
     #[arg(long)]
     pub disparity_dir: Option<PathBuf>,
     /// Also write every frame's cloud as registered (camera frame, before downsampling) to
@@ -170,8 +171,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         let prior = motion_prior.as_mut().and_then(|p| p.next_motion(&frame));
         let report = match &args.disparity_dir {
             Some(dir) => {
-                let path = slam_disparity::indexed_disparity_path(dir, frame.index);
-                let disparity = match slam_disparity::read_disparity_pfm(&path) {
+                let disparity = match slam_disparity::read_indexed_disparity(dir, frame.index) {
                     Ok(disparity) => disparity,
                     Err(e) => {
                         bar.suspend(|| eprintln!("warning: skipping frame {}: {e}", frame.index));

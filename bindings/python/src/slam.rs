@@ -295,12 +295,9 @@ fn run_source(
             Ok(frame) => {
                 let motion = prior.as_mut().and_then(|p| p.next_motion(&frame));
                 match disparity_dir {
-                    // As `slam-rs run --disparity-dir`: NNNNNN.pfm by frame index; a frame
-                    // without its file is skipped.
-                    Some(dir) => match slam_disparity::read_disparity_pfm(&slam_disparity::indexed_disparity_path(
-                        dir,
-                        frame.index,
-                    )) {
+                    // As `slam-rs run --disparity-dir`: NNNNNN.pfm (or NNNNNN.png, 16-bit) by frame
+                    // index; a frame without its file is skipped.
+                    Some(dir) => match slam_disparity::read_indexed_disparity(dir, frame.index) {
                         Ok(disparity) => {
                             reports.push(odometry.process_with_disparity(&frame, &disparity, motion.as_ref())?);
                         }
@@ -389,8 +386,8 @@ fn open_input(input: &Bound<'_, PyAny>) -> PyResult<Box<dyn StereoSource>> {
 /// term, disparity offset, depth taper, ...), `wall_s`, `frames_per_s`, `skipped_frames`, and `metrics`
 /// (as `evaluate_trajectory`, against the input's ground truth re-anchored at the first frame)
 /// or None. `odometry`: an external odometry's trajectory file (as `slam-rs run --odometry`).
-/// `disparity_dir`: a folder of `NNNNNN.pfm` disparities used instead of matching (as `slam-rs
-/// run --disparity-dir`; frames without one are skipped).
+/// `disparity_dir`: a folder of `NNNNNN.pfm` (or 16-bit `NNNNNN.png`, value / 256) disparities used
+/// instead of matching (as `slam-rs run --disparity-dir`; frames without one are skipped).
 #[pyfunction]
 #[pyo3(signature = (input, out=None, *, method="gicp", voxel=None, max_depth=None, num_disparities=None,
     loop_closure=true, max_frames=None, huber=0.5, disparity_offset=0.0, depth_taper=0.0, keyframe_overlap=0.0,

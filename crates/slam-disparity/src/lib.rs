@@ -23,5 +23,8 @@ pub use input::{GrayView, StereoInput};
 pub use kernel::SimdPath;
 pub use matcher::Matcher;
 pub use metrics::{DisparityMetrics, evaluate};
-pub use output::{colorize, indexed_disparity_path, load_scaled_disparity, read_disparity_pfm, write_disparity_pfm};
+pub use output::{
+    PNG16_STEPS_PER_PX, colorize, indexed_disparity_path, load_scaled_disparity, read_disparity, read_disparity_pfm,
+    read_disparity_png16, read_indexed_disparity, write_disparity_pfm, write_disparity_png16,
+};
 pub use params::{MatcherParams, Prefilter, SpeckleFilter, Subpixel};

@@ -41,10 +41,88 @@ pub fn read_disparity_pfm(path: &Path) -> Result<DisparityImage> {
     Ok(DisparityImage { width: image.width, height: image.height, data_px })
 }
 
+/// Disparity steps per pixel of a 16-bit disparity PNG (the KITTI convention: value / 256 px,
+/// 0 = invalid).
+pub const PNG16_STEPS_PER_PX: f32 = 256.0;
+
+/// Writes the disparity as a 16-bit grey PNG in the KITTI convention: round(d x 256), at least 1
+/// for a valid pixel (0 means invalid), at most 65535 (255.996 px).
+pub fn write_disparity_png16(path: &Path, disparity: &DisparityImage) -> Result<()> {
+    let to_word = |d: f32| {
+        if d.is_finite() && d > 0.0 {
+            (d * PNG16_STEPS_PER_PX).round().clamp(1.0, f32::from(u16::MAX)) as u16
+        } else {
+            0
+        }
+    };
+    let words: Vec<u16> = disparity.data_px.iter().map(|&d| to_word(d)).collect();
+    let file_error = |message: String| Error::File { path: path.to_path_buf(), message };
+    let image = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(disparity.width, disparity.height, words)
+        .ok_or_else(|| {
+            file_error(format!(
+                "{}x{} disparity with {} values",
+                disparity.width,
+                disparity.height,
+                disparity.data_px.len()
+            ))
+        })?;
+    image.save(path).map_err(|e| file_error(e.to_string()))
+}
+
+/// Reads a 16-bit grey PNG disparity in the KITTI convention (value / 256 px; 0 is invalid). An
+/// 8-bit or colour image is an error: its scale would be a guess.
+pub fn read_disparity_png16(path: &Path) -> Result<DisparityImage> {
+    let file_error = |message: String| Error::File { path: path.to_path_buf(), message };
+    let image = image::open(path).map_err(|e| file_error(e.to_string()))?;
+    let image::DynamicImage::ImageLuma16(grey) = image else {
+        return Err(file_error(format!(
+            "a disparity PNG must be 16-bit grey (disparity x 256, 0 = invalid), this one is {:?}",
+            image.color()
+        )));
+    };
+    let (width, height) = grey.dimensions();
+    let data_px = grey
+        .into_raw()
+        .into_iter()
+        .map(|v| if v == 0 { f32::NAN } else { f32::from(v) / PNG16_STEPS_PER_PX })
+        .collect();
+    Ok(DisparityImage { width, height, data_px })
+}
+
+/// Reads a disparity file by its extension: `.pfm` ([`read_disparity_pfm`]) or `.png`
+/// ([`read_disparity_png16`]).
+pub fn read_disparity(path: &Path) -> Result<DisparityImage> {
+    match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+        Some("pfm") => read_disparity_pfm(path),
+        Some("png") => read_disparity_png16(path),
+        _ => Err(Error::File {
+            path: path.to_path_buf(),
+            message: "unknown disparity format; expected .pfm (float) or .png (16-bit, value / 256)".into(),
+        }),
+    }
+}
+
 /// The file of frame `index` in a folder of per-frame disparities: `dir/NNNNNN.pfm` (what
-/// `slam-rs run --disparity-dir` reads).
+/// `slam-rs simulate` writes and `slam-rs run --disparity-dir` reads first).
 pub fn indexed_disparity_path(dir: &Path, index: usize) -> std::path::PathBuf {
     dir.join(format!("{index:06}.pfm"))
+}
+
+/// Reads frame `index`'s disparity from a folder of per-frame files: `NNNNNN.pfm`, or where there
+/// is none `NNNNNN.png` (16-bit, KITTI convention); an error names both when neither exists.
+pub fn read_indexed_disparity(dir: &Path, index: usize) -> Result<DisparityImage> {
+    let pfm = indexed_disparity_path(dir, index);
+    if pfm.exists() {
+        return read_disparity_pfm(&pfm);
+    }
+    let png = pfm.with_extension("png");
+    if png.exists() {
+        return read_disparity_png16(&png);
+    }
+    Err(Error::File {
+        path: pfm.clone(),
+        message: format!("no disparity for frame {index} (no such file, nor {})", png.display()),
+    })
 }
 
 /// Reads a scaled-integer disparity map (8- or 16-bit PNG/PGM: disparity = value / `scale`, e.g. 16 for
@@ -89,6 +167,7 @@ mod tests {
         assert_eq!(read.data_px[2], 64.0);
         assert!(matches!(read_disparity_pfm(&dir.path().join("missing.pfm")), Err(Error::Camera(_))));
         assert_eq!(indexed_disparity_path(Path::new("d"), 7), Path::new("d").join("000007.pfm"));
+        assert!(matches!(read_disparity(&dir.path().join("d.txt")), Err(Error::File { .. })));
 
         let png = dir.path().join("gt.png");
         image::GrayImage::from_raw(3, 1, vec![0u8, 40, 255]).unwrap().save(&png).unwrap();
@@ -104,5 +183,38 @@ mod tests {
         assert!(gt16[0].is_nan());
         assert_eq!(gt16[1], 62.5);
         assert!(load_scaled_disparity(&dir.path().join("missing.png"), 4.0).is_err());
+    }
+
+    #[test]
+    fn png16_disparities_round_trip_to_a_256th_of_a_pixel_and_folders_take_either_format() {
+        let d = DisparityImage {
+            width: 4,
+            height: 2,
+            data_px: vec![0.0, f32::NAN, 0.001, 12.3456, 255.99, 300.0, -2.0, 64.5],
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let png = dir.path().join("000003.png");
+        write_disparity_png16(&png, &d).unwrap();
+        let back = read_disparity_png16(&png).unwrap();
+        assert_eq!((back.width, back.height), (4, 2));
+        let expect =
+            [f32::NAN, f32::NAN, 1.0 / 256.0, 3160.0 / 256.0, 65533.0 / 256.0, 65535.0 / 256.0, f32::NAN, 64.5];
+        for (i, (&got, &want)) in back.data_px.iter().zip(&expect).enumerate() {
+            assert!(got == want || (got.is_nan() && want.is_nan()), "pixel {i}: {got} vs {want}");
+        }
+        assert!((back.data_px[3] - 12.3456).abs() <= 0.5 / 256.0);
+        assert_eq!(read_disparity(&png).unwrap().data_px[7], 64.5);
+        // An 8-bit PNG has no agreed scale: an error, not a guess.
+        let grey8 = dir.path().join("000004.png");
+        image::GrayImage::from_raw(2, 1, vec![10u8, 20]).unwrap().save(&grey8).unwrap();
+        assert!(matches!(read_disparity_png16(&grey8), Err(Error::File { message, .. }) if message.contains("16-bit")));
+        // By frame index: the PNG where there is no PFM, the PFM first where both exist, and an error
+        // naming both where neither does.
+        assert_eq!(read_indexed_disparity(dir.path(), 3).unwrap().data_px[7], 64.5);
+        let pfm = indexed_disparity_path(dir.path(), 3);
+        write_disparity_pfm(&pfm, &DisparityImage { width: 1, height: 1, data_px: vec![7.25] }).unwrap();
+        assert_eq!(read_indexed_disparity(dir.path(), 3).unwrap().data_px, vec![7.25]);
+        let missing = read_indexed_disparity(dir.path(), 9).unwrap_err().to_string();
+        assert!(missing.contains("000009.pfm") && missing.contains("000009.png"), "{missing}");
     }
 }

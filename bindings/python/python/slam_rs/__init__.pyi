@@ -423,6 +423,6 @@ def run(
 
     `odometry`: an external odometry's camera trajectory (KITTI file: by frame index; TUM: by
     time stamp), used as each frame's motion prior, like `slam-rs run --odometry`.
-    `disparity_dir`: a folder of NNNNNN.pfm disparities used instead of matching, like
-    `slam-rs run --disparity-dir` (frames without one are skipped)."""
+    `disparity_dir`: a folder of NNNNNN.pfm (or 16-bit NNNNNN.png, value / 256) disparities
+    used instead of matching, like `slam-rs run --disparity-dir` (frames without one are skipped)."""
 
