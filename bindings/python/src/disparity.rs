@@ -253,10 +253,34 @@ pub fn colorize_disparity<'py>(
     Ok(crate::arrays::image_to_array(py, img.into_raw(), width, height, 3))
 }
 
+/// Reads a disparity file: `.pfm` (float pixels; inf, NaN and <= 0 invalid) or `.png` (16-bit
+/// grey, value / 256, 0 invalid: the KITTI convention), as `slam-rs run --disparity-dir` does;
+/// `(H, W)` float32, NaN where invalid.
+#[pyfunction]
+pub fn read_disparity<'py>(py: Python<'py>, path: std::path::PathBuf) -> PyResult<Bound<'py, PyArray2<f32>>> {
+    let d = py.detach(|| slam_disparity::read_disparity(&path)).py()?;
+    Ok(flat_to_array2(py, d.data_px, d.height as usize, d.width as usize))
+}
+
+/// Writes a `(H, W)` disparity (pixels, NaN/inf/<= 0 invalid) by the file's extension: `.pfm`
+/// (float) or `.png` (16-bit grey, round(d x 256)).
+#[pyfunction]
+pub fn write_disparity(path: std::path::PathBuf, disparity: &Bound<'_, PyAny>) -> PyResult<()> {
+    let (data_px, width, height) = float_image(disparity, "disparity")?;
+    let d = DisparityImage { width, height, data_px };
+    match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+        Some("pfm") => slam_disparity::write_disparity_pfm(&path, &d).py(),
+        Some("png") => slam_disparity::write_disparity_png16(&path, &d).py(),
+        _ => Err(invalid(format!("{}: expected a .pfm or .png file name", path.display()))),
+    }
+}
+
 /// Adds this module's functions and classes.
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyMatcher>()?;
     m.add_function(wrap_pyfunction!(disparity, m)?)?;
     m.add_function(wrap_pyfunction!(colorize_disparity, m)?)?;
+    m.add_function(wrap_pyfunction!(read_disparity, m)?)?;
+    m.add_function(wrap_pyfunction!(write_disparity, m)?)?;
     Ok(())
 }

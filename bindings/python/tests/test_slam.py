@@ -78,6 +78,24 @@ def test_run_takes_a_disparity_folder(lateral, tmp_path):
     assert len(result["per_frame"]) == 7 and len(result["skipped_frames"]) == 1
     assert "000005.pfm" in result["skipped_frames"][0]
     assert result["metrics"]["ate"]["translation_m"]["rmse"] < 0.001, result["metrics"]["ate"]
+    # The missing frame as a 16-bit PNG (KITTI convention) fills the gap: 1/256 px steps.
+    exact = lateral[5].disparity
+    slam_rs.write_disparity(disparities / "000005.png", exact)
+    back = slam_rs.read_disparity(disparities / "000005.png")
+    valid = np.isfinite(exact) & (exact > 0)
+    assert back.shape == exact.shape and back.dtype == np.float32
+    np.testing.assert_array_equal(np.isfinite(back), valid)
+    assert np.abs(back[valid] - exact[valid]).max() <= 0.5 / 256 + 1e-6
+    result = slam_rs.run(tmp_path / "seq", disparity_dir=disparities, loop_closure=False, photometric=0.0)
+    assert len(result["per_frame"]) == 8 and not result["skipped_frames"]
+    assert result["metrics"]["ate"]["translation_m"]["rmse"] < 0.001, result["metrics"]["ate"]
+    # PFM round trip is exact; other extensions are refused.
+    slam_rs.write_disparity(tmp_path / "d.pfm", exact)
+    np.testing.assert_array_equal(slam_rs.read_disparity(tmp_path / "d.pfm")[valid], exact[valid])
+    with pytest.raises(slam_rs.InvalidInputError):
+        slam_rs.write_disparity(tmp_path / "d.txt", exact)
+    with pytest.raises(slam_rs.DataFileError):
+        slam_rs.read_disparity(tmp_path / "missing.png")
 
 
 def test_run_takes_an_odometry_file(lateral, tmp_path):

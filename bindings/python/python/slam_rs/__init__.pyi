@@ -75,6 +75,13 @@ class Matcher:
 def colorize_disparity(disparity: npt.ArrayLike, max_disparity: float) -> npt.NDArray[np.uint8]:
     """False-colour (H, W, 3) uint8 rendering, invalid pixels black."""
 
+def read_disparity(path: _Path) -> npt.NDArray[np.float32]:
+    """A .pfm (float) or .png (16-bit grey, value / 256, 0 invalid: KITTI) disparity file as
+    (H, W) float32, NaN where invalid (what `slam-rs run --disparity-dir` reads)."""
+
+def write_disparity(path: _Path, disparity: npt.ArrayLike) -> None:
+    """Writes a (H, W) disparity (NaN, inf or <= 0 invalid) as .pfm or 16-bit .png by the extension."""
+
 # --- clouds ----------------------------------------------------------------------------------
 
 class PointCloud:
