@@ -267,12 +267,7 @@ pub fn read_disparity<'py>(py: Python<'py>, path: std::path::PathBuf) -> PyResul
 #[pyfunction]
 pub fn write_disparity(path: std::path::PathBuf, disparity: &Bound<'_, PyAny>) -> PyResult<()> {
     let (data_px, width, height) = float_image(disparity, "disparity")?;
-    let d = DisparityImage { width, height, data_px };
-    match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
-        Some("pfm") => slam_disparity::write_disparity_pfm(&path, &d).py(),
-        Some("png") => slam_disparity::write_disparity_png16(&path, &d).py(),
-        _ => Err(invalid(format!("{}: expected a .pfm or .png file name", path.display()))),
-    }
+    slam_disparity::write_disparity(&path, &DisparityImage { width, height, data_px }).py()
 }
 
 /// Adds this module's functions and classes.

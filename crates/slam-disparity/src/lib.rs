@@ -25,6 +25,6 @@ pub use matcher::Matcher;
 pub use metrics::{DisparityMetrics, evaluate};
 pub use output::{
     PNG16_STEPS_PER_PX, colorize, indexed_disparity_path, load_scaled_disparity, read_disparity, read_disparity_pfm,
-    read_disparity_png16, read_indexed_disparity, write_disparity_pfm, write_disparity_png16,
+    read_disparity_png16, read_indexed_disparity, write_disparity, write_disparity_pfm, write_disparity_png16,
 };
 pub use params::{MatcherParams, Prefilter, SpeckleFilter, Subpixel};

@@ -89,16 +89,50 @@ pub fn read_disparity_png16(path: &Path) -> Result<DisparityImage> {
     Ok(DisparityImage { width, height, data_px })
 }
 
+/// The formats a disparity file can have, told by the file's extension.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum DisparityFormat {
+    /// Float pixels.
+    Pfm,
+    /// 16-bit grey, value / 256 (KITTI).
+    Png16,
+}
+
+impl DisparityFormat {
+    fn of(path: &Path) -> Option<Self> {
+        match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+            Some("pfm") => Some(Self::Pfm),
+            Some("png") => Some(Self::Png16),
+            _ => None,
+        }
+    }
+}
+
+/// What a disparity file name must be.
+const DISPARITY_FILE: &str = "a .pfm (float) or .png (16-bit, value / 256) file";
+
 /// Reads a disparity file by its extension: `.pfm` ([`read_disparity_pfm`]) or `.png`
 /// ([`read_disparity_png16`]).
 pub fn read_disparity(path: &Path) -> Result<DisparityImage> {
-    match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
-        Some("pfm") => read_disparity_pfm(path),
-        Some("png") => read_disparity_png16(path),
-        _ => Err(Error::File {
+    match DisparityFormat::of(path) {
+        Some(DisparityFormat::Pfm) => read_disparity_pfm(path),
+        Some(DisparityFormat::Png16) => read_disparity_png16(path),
+        None => Err(Error::File {
             path: path.to_path_buf(),
-            message: "unknown disparity format; expected .pfm (float) or .png (16-bit, value / 256)".into(),
+            message: format!("unknown disparity format; expected {DISPARITY_FILE}"),
         }),
+    }
+}
+
+/// Writes a disparity by the file's extension: `.pfm` ([`write_disparity_pfm`]) or `.png`
+/// ([`write_disparity_png16`]); another extension is an invalid `path`.
+pub fn write_disparity(path: &Path, disparity: &DisparityImage) -> Result<()> {
+    match DisparityFormat::of(path) {
+        Some(DisparityFormat::Pfm) => write_disparity_pfm(path, disparity),
+        Some(DisparityFormat::Png16) => write_disparity_png16(path, disparity),
+        None => {
+            Err(Error::InvalidParameter { name: "path", value: path.display().to_string(), expected: DISPARITY_FILE })
+        }
     }
 }
 
@@ -168,6 +202,9 @@ mod tests {
         assert!(matches!(read_disparity_pfm(&dir.path().join("missing.pfm")), Err(Error::Camera(_))));
         assert_eq!(indexed_disparity_path(Path::new("d"), 7), Path::new("d").join("000007.pfm"));
         assert!(matches!(read_disparity(&dir.path().join("d.txt")), Err(Error::File { .. })));
+        assert!(matches!(write_disparity(&dir.path().join("d.txt"), &d), Err(Error::InvalidParameter { .. })));
+        write_disparity(&dir.path().join("e.pfm"), &d).unwrap();
+        assert_eq!(read_disparity(&dir.path().join("e.pfm")).unwrap().data_px[2], 64.0);
 
         let png = dir.path().join("gt.png");
         image::GrayImage::from_raw(3, 1, vec![0u8, 40, 255]).unwrap().save(&png).unwrap();

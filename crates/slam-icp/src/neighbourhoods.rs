@@ -38,7 +38,7 @@ pub struct Neighbourhoods {
 
 /// Where a walk through the lists ended: `(index, squared distance)` of its best candidate.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Walk {
+enum Walk {
     /// The candidate is the exact nearest point.
     Proven((u32, f32)),
     /// The nearest point may be another, but it is no farther than the candidate.
@@ -109,7 +109,7 @@ impl Neighbourhoods {
     /// Steps from `start` to the nearest listed point while the distance test fails (see the
     /// module documentation); `None` for a `start` outside the lists.
     #[inline]
-    pub fn walk(&self, points: &[Point3<f32>], query: &[f32; 3], start: (u32, f32)) -> Option<Walk> {
+    fn walk(&self, points: &[Point3<f32>], query: &[f32; 3], start: (u32, f32)) -> Option<Walk> {
         let mut at = start;
         for _ in 0..MAX_STEPS {
             let i = at.0 as usize;
