@@ -72,6 +72,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", default=os.environ.get("SLAM_DATA", os.path.join(ROOT, "..", "shared", "data")))
     ap.add_argument("--clip", default=os.path.join("kitti", "straight_51"))
+    ap.add_argument("--subpixel", default="equiangular", help="slam-rs disparity --subpixel (intensity: what slam-rs run uses)")
     args = ap.parse_args()
     clip = os.path.join(args.data, args.clip)
     exe = os.path.join(ROOT, "target", "release", "slam-rs")
@@ -83,7 +84,8 @@ def main():
         for name in names:
             pfm = os.path.join(tmp, name + ".pfm")
             subprocess.check_call([exe, "disparity", os.path.join(clip, "image_l", name), os.path.join(clip, "image_r", name),
-                                   "--out", os.path.join(tmp, name), "--pfm", pfm, "--num-disparities", "128"],
+                                   "--out", os.path.join(tmp, name), "--pfm", pfm, "--num-disparities", "128",
+                                   "--subpixel", args.subpixel],
                                   stdout=subprocess.DEVNULL)
             disp.append(read_pfm(pfm))
     print(f"{len(disp)} frames, fx {cam[0]:.2f}, fx*b {cam[3]:.2f} px m")

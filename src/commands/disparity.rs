@@ -61,9 +61,37 @@ pub struct MatcherArgs {
     /// Compute only every k-th row and column (the other pixels are invalid): ~k^2 less work.
     #[arg(long, default_value_t = 1)]
     pub output_step: u32,
+    /// Subpixel fit: of the prefiltered costs (equiangular, parabola), or of the unfiltered
+    /// intensities' SAD around the winner (intensity, what `slam-rs run` uses), or none.
+    #[arg(long, value_enum, default_value_t = SubpixelArg::Equiangular)]
+    pub subpixel: SubpixelArg,
     /// Raw SAD: no prefilter, no validation, integer disparities.
     #[arg(long)]
     pub raw: bool,
+}
+
+/// `--subpixel` values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SubpixelArg {
+    /// Integer disparities.
+    None,
+    /// Parabola through the prefiltered costs.
+    Parabola,
+    /// Equiangular fit of the prefiltered costs.
+    Equiangular,
+    /// Equiangular fit of the unfiltered intensities' SAD.
+    Intensity,
+}
+
+impl From<SubpixelArg> for Subpixel {
+    fn from(arg: SubpixelArg) -> Self {
+        match arg {
+            SubpixelArg::None => Subpixel::None,
+            SubpixelArg::Parabola => Subpixel::Parabola,
+            SubpixelArg::Equiangular => Subpixel::Equiangular,
+            SubpixelArg::Intensity => Subpixel::Intensity,
+        }
+    }
 }
 
 impl MatcherArgs {
@@ -83,7 +111,7 @@ impl MatcherArgs {
             uniqueness_ratio: self.uniqueness,
             texture_threshold: self.texture,
             lr_check_px: (self.lr_check >= 0.0).then_some(self.lr_check),
-            subpixel: Subpixel::Equiangular,
+            subpixel: self.subpixel.into(),
             output_step: self.output_step,
             ..MatcherParams::default()
         }

@@ -35,10 +35,13 @@ fn params_from_args(
     };
     let subpixel = match subpixel.to_ascii_lowercase().as_str() {
         "equiangular" => Subpixel::Equiangular,
+        "intensity" => Subpixel::Intensity,
         "parabola" => Subpixel::Parabola,
         "none" => Subpixel::None,
         other => {
-            return Err(invalid(format!("subpixel: unknown '{other}', expected 'equiangular', 'parabola' or 'none'")));
+            return Err(invalid(format!(
+                "subpixel: unknown '{other}', expected 'equiangular', 'intensity', 'parabola' or 'none'"
+            )));
         }
     };
     let params = MatcherParams {
@@ -168,6 +171,7 @@ impl PyMatcher {
             Subpixel::None => "none",
             Subpixel::Parabola => "parabola",
             Subpixel::Equiangular => "equiangular",
+            Subpixel::Intensity => "intensity",
         };
         d.set_item("subpixel", sub)?;
         d.set_item("output_step", p.output_step)?;
@@ -199,7 +203,8 @@ impl PyMatcher {
 /// `prefilter` ('xsobel' | 'normalized' | 'none') with `prefilter_cap` (1..63),
 /// `texture_threshold` (0 disables), `uniqueness_ratio` (percent, 0 disables), `lr_check_px`
 /// (None disables), `speckle` ((max_size, max_diff_px) or None), `subpixel`
-/// ('equiangular' | 'parabola' | 'none'), `output_step` (compute only every k-th row and
+/// ('equiangular' | 'intensity' | 'parabola' | 'none'; 'intensity' refits the subpixel part on
+/// the unfiltered intensities, as `run` does), `output_step` (compute only every k-th row and
 /// column; others NaN). The GIL is released while matching.
 #[pyfunction]
 #[pyo3(signature = (left, right, *, window_size=9, min_disparity=0, num_disparities=64, prefilter="xsobel",

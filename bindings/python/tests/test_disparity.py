@@ -54,6 +54,26 @@ def test_accuracy_against_exact_disparity(sim_pair):
     assert m["bad_2"] == pytest.approx(bad2, abs=1e-9)
 
 
+def test_intensity_subpixel_equals_cli_and_scatters_less(sim_pair, cli, tmp_path):
+    folder, frame, truth = sim_pair
+    left, right = sorted((folder / "image_l").iterdir())[0], sorted((folder / "image_r").iterdir())[0]
+    cli("disparity", left, right, "--out", tmp_path / "x.png", "--pfm", tmp_path / "d.pfm", "--subpixel", "intensity")
+    refitted = slam_rs.disparity(frame.left, frame.right, subpixel="intensity")
+    assert_same_disparity(refitted, read_pfm(tmp_path / "d.pfm"))
+    assert slam_rs.Matcher(subpixel="intensity").params["subpixel"] == "intensity"
+    # Against the exact disparities: the same pixels, less scatter.
+    base = slam_rs.disparity(truth.left, truth.right, num_disparities=32)
+    fine = slam_rs.disparity(truth.left, truth.right, num_disparities=32, subpixel="intensity")
+    np.testing.assert_array_equal(np.isfinite(base), np.isfinite(fine))
+    def rms(d):
+        e = d - truth.disparity
+        e = e[np.isfinite(e) & (np.abs(e) < 0.5)]
+        return float(np.sqrt(np.mean(e ** 2)))
+    assert rms(fine) < rms(base), (rms(base), rms(fine))
+    with pytest.raises(ValueError, match="intensity"):
+        slam_rs.disparity(truth.left, truth.right, subpixel="sinc")
+
+
 def test_matcher_reuse_and_layouts_agree(sim_pair):
     _, frame, truth = sim_pair
     matcher = slam_rs.Matcher(num_disparities=32)

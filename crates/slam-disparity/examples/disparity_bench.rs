@@ -5,7 +5,7 @@
 //! disparity_bench --left L.png --right R.png [--gt GT.png --gt-scale 4] [--threads 1] [--iters 20]
 //!   [--num-disparities 64] [--min-disparity 0] [--window 9] [--raw] [--prefilter-cap 31]
 //!   [--texture 10] [--uniqueness 15] [--lr 1.0|off] [--speckle-size 100] [--speckle-diff 2.0]
-//!   [--subpixel none|parabola|equiangular] [--step 1] [--path scalar|sse2|avx2|avx512|neon] [--pfm out.pfm] [--png out.png]
+//!   [--subpixel none|parabola|equiangular|intensity] [--step 1] [--path scalar|sse2|avx2|avx512|neon] [--pfm out.pfm] [--png out.png]
 //! ```
 
 use std::path::PathBuf;
@@ -55,6 +55,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             subpixel: match get("--subpixel").as_deref() {
                 Some("none") => Subpixel::None,
                 Some("parabola") => Subpixel::Parabola,
+                Some("intensity") => Subpixel::Intensity,
                 _ => Subpixel::Equiangular,
             },
             ..d

@@ -9,6 +9,7 @@
 pub mod disparity_image;
 pub mod error;
 pub mod input;
+mod intensity_fit;
 pub mod kernel;
 pub mod matcher;
 pub mod metrics;

@@ -7,6 +7,7 @@ use rayon::prelude::*;
 use crate::disparity_image::DisparityImage;
 use crate::error::{Error, Result};
 use crate::input::{GrayView, StereoInput};
+use crate::intensity_fit;
 use crate::kernel::{self, RowShape, SimdPath, WtaRow};
 use crate::params::{MatcherParams, Prefilter, Subpixel};
 use crate::prefilter;
@@ -297,6 +298,9 @@ impl Matcher {
                 }
                 self.speckle_grid = grid;
             }
+        }
+        if p.subpixel == Subpixel::Intensity {
+            intensity_fit::refit(left, right, p.window_size, p.output_step as usize, &mut out.data_px);
         }
     }
 }
@@ -670,7 +674,8 @@ fn finish_winners(job: FinishRow<'_>) {
         Subpixel::Parabola => {
             refine(max_d, wta, valid, d_out, |cp, cm, c| subpixel_offset(Subpixel::Parabola, cp, cm, c))
         }
-        Subpixel::Equiangular => {
+        // (The intensity refit starts from the equiangular fit of the prefiltered costs.)
+        Subpixel::Equiangular | Subpixel::Intensity => {
             refine(max_d, wta, valid, d_out, |cp, cm, c| subpixel_offset(Subpixel::Equiangular, cp, cm, c))
         }
     }
@@ -698,7 +703,7 @@ pub(crate) fn subpixel_offset(mode: Subpixel, c_plus: u32, c_minus: u32, c0: u32
     let (num, den) = match mode {
         Subpixel::None => return 0.0,
         Subpixel::Parabola => (cm - cp, cm + cp - 2.0 * c),
-        Subpixel::Equiangular => (cm - cp, (cm - c).max(cp - c)),
+        Subpixel::Equiangular | Subpixel::Intensity => (cm - cp, (cm - c).max(cp - c)),
     };
     let delta = (num / (2.0 * den)).clamp(-0.5, 0.5);
     let inside = (c_plus != u32::MAX) & (c_minus != u32::MAX) & (den > 0.0);

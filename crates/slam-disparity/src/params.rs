@@ -39,6 +39,11 @@ pub enum Subpixel {
     Parabola,
     /// Fit two lines of equal and opposite slope (suits the V-shaped SAD curve).
     Equiangular,
+    /// The equiangular fit on the SAD of the unfiltered intensities at the prefiltered winner
+    /// and its neighbours (the winner may move by one to a lower intensity SAD): the prefilter
+    /// picks and validates, the intensities place. A fifth less scatter on `slam-sim` frames,
+    /// for three or four window sums per valid pixel (`benches/disparity_floor.py`).
+    Intensity,
 }
 
 /// Removal of small connected regions of similar disparity (speckles).

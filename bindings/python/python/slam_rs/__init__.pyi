@@ -40,7 +40,11 @@ def disparity(
     subpixel: str = "equiangular",
     output_step: int = 1,
 ) -> npt.NDArray[np.float32]:
-    """Disparity of the left image in pixels, (H, W) float32, NaN where invalid."""
+    """Disparity of the left image in pixels, (H, W) float32, NaN where invalid.
+
+    subpixel: 'equiangular' (of the prefiltered costs), 'intensity' (the equiangular fit of the
+    unfiltered intensities' SAD around the winner, what `run` uses), 'parabola' or 'none'.
+    """
 
 class Matcher:
     """A SAD block matcher that keeps its buffers between calls."""
