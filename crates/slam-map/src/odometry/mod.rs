@@ -1120,10 +1120,21 @@ impl StereoOdometry {
             &settings,
             &mut self.workspace,
         )?;
+        // How far the fit moves the current keyframe from where the odometry put it, against
+        // the drift the path since the candidate could have gathered.
+        let moved_m = (guess.inverse() * reg.T_target_source).translation.vector.norm();
+        let path_m: f64 = self.keyframes[candidate..=current]
+            .windows(2)
+            .map(|pair| {
+                (pair[1].T_world_keyframe.translation.vector - pair[0].T_world_keyframe.translation.vector).norm()
+            })
+            .sum();
+        let max_moved_m = (self.settings.loop_max_drift * path_m).max(4.0 * f64::from(voxel_m));
         let accepted = reg.converged
             && !reg.degenerate
             && reg.fitness >= self.settings.loop_min_fitness
-            && reg.rmse_m <= self.settings.loop_max_rmse_voxels * f64::from(voxel_m);
+            && reg.rmse_m <= self.settings.loop_max_rmse_voxels * f64::from(voxel_m)
+            && moved_m <= max_moved_m;
         Ok(accepted.then_some(reg))
     }
 
@@ -1541,6 +1552,26 @@ mod tests {
         look_alike.T_world_keyframe = drift;
         same.keyframes[1] = look_alike;
         assert!(same.verify_loop(0, 1, radius, voxel).unwrap().is_none(), "a different room was accepted as a loop");
+    }
+
+    #[test]
+    fn a_loop_correction_larger_than_the_path_could_have_drifted_is_rejected() {
+        // The same place, but the odometry put the twin 40 cm away after a path of about as
+        // much: the fit would have to move it by all of that, far more than 5 % drift.
+        let mut same = odometry_on(Preset::Circle, 42, 1);
+        let voxel = same.voxel_m().unwrap();
+        let mut twin_kf = odometry_on(Preset::Circle, 42, 1).keyframes.into_iter().next().unwrap();
+        twin_kf.T_world_keyframe = Isometry3::translation(0.4, 0.0, 0.0);
+        same.keyframes.push(twin_kf);
+        let radius = 25.0 * f64::from(voxel);
+        assert!(
+            same.verify_loop(0, 1, radius, voxel).unwrap().is_none(),
+            "a 40 cm correction after 40 cm was accepted"
+        );
+        // Allowed to correct any amount, the same registration verifies: the gate is what rejected it.
+        same.settings.loop_max_drift = 10.0;
+        let reg = same.verify_loop(0, 1, radius, voxel).unwrap().expect("the same place verifies without the gate");
+        assert!(reg.T_target_source.translation.vector.norm() < 0.02, "{}", reg.T_target_source);
     }
 
     #[test]

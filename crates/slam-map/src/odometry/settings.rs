@@ -1,7 +1,7 @@
 //! Settings of the stereo odometry pipeline.
 
 use serde::Serialize;
-use slam_disparity::MatcherParams;
+use slam_disparity::{MatcherParams, Subpixel};
 use slam_icp::{Method, RobustKernel};
 
 /// Everything [`super::StereoOdometry`] can be tuned by. `Default` suits both indoor scenes
@@ -74,6 +74,10 @@ pub struct OdometrySettings {
     pub loop_min_fitness: f64,
     /// Loop candidates need an RMSE at most this many voxels.
     pub loop_max_rmse_voxels: f64,
+    /// A verified loop may move the current keyframe from where the odometry put it by at most
+    /// this fraction of the path travelled since the candidate keyframe (or 4 voxels, when
+    /// more): a larger correction is a look-alike place (a symmetric room), not drift.
+    pub loop_max_drift: f64,
     /// Voxel of the global map, metres; `None`: the registration voxel.
     pub map_voxel_m: Option<f32>,
     /// Prepare each new local map (downsampling, covariances, kd-tree) on a thread of its own,
@@ -87,7 +91,8 @@ pub struct OdometrySettings {
 impl Default for OdometrySettings {
     fn default() -> Self {
         Self {
-            matcher: MatcherParams::default(),
+            // Subpixel positions from the intensities: less depth noise (see `Subpixel::Intensity`).
+            matcher: MatcherParams { subpixel: Subpixel::Intensity, ..MatcherParams::default() },
             min_depth_m: 0.3,
             max_depth_m: None,
             depth_taper: 0.0,
@@ -111,6 +116,7 @@ impl Default for OdometrySettings {
             loop_min_keyframe_gap: 8,
             loop_min_fitness: 0.6,
             loop_max_rmse_voxels: 0.6,
+            loop_max_drift: 0.05,
             map_voxel_m: None,
             background_local_map: true,
         }
