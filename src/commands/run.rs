@@ -14,6 +14,7 @@ use slam_map::occupancy::{CellState, OccupancyGrid, OccupancySettings};
 use slam_map::odometry::{FrameReport, MotionPrior, OdometrySettings, StereoOdometry};
 use slam_map::voxel_map::ExportFilter;
 
+use super::disparity::SubpixelArg;
 use super::input::{InputArgs, open_source};
 
 /// Arguments of `slam-rs run`.
@@ -68,6 +69,10 @@ pub struct RunArgs {
     /// Disparities searched (default: fx * baseline / 3 m rounded up to 16, 64..=128).
     #[arg(long)]
     pub num_disparities: Option<u32>,
+    /// Subpixel fit of the matched disparities: of the unfiltered intensities around the
+    /// prefiltered winner (intensity), or of the prefiltered costs (equiangular, parabola).
+    #[arg(long, value_enum, default_value_t = SubpixelArg::Intensity)]
+    pub subpixel: SubpixelArg,
     /// Disable loop closure and pose-graph optimisation (pure odometry).
     #[arg(long)]
     pub no_loop_closure: bool,
@@ -143,6 +148,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         ..OdometrySettings::default()
     };
     settings.matcher.num_disparities = args.num_disparities.unwrap_or(auto_disp);
+    settings.matcher.subpixel = args.subpixel.into();
     let mut odometry = StereoOdometry::new(rig, settings.clone())?;
     let mut motion_prior = args.odometry.as_deref().map(MotionPrior::read).transpose()?;
     let total = source.frame_count();

@@ -167,13 +167,7 @@ impl PyMatcher {
         d.set_item("uniqueness_ratio", p.uniqueness_ratio)?;
         d.set_item("lr_check_px", p.lr_check_px)?;
         d.set_item("speckle", p.speckle.map(|s| (s.max_size, s.max_diff_px)))?;
-        let sub = match p.subpixel {
-            Subpixel::None => "none",
-            Subpixel::Parabola => "parabola",
-            Subpixel::Equiangular => "equiangular",
-            Subpixel::Intensity => "intensity",
-        };
-        d.set_item("subpixel", sub)?;
+        d.set_item("subpixel", p.subpixel.name())?;
         d.set_item("output_step", p.output_step)?;
         Ok(d)
     }

@@ -46,6 +46,18 @@ pub enum Subpixel {
     Intensity,
 }
 
+impl Subpixel {
+    /// Short lower-case name (`none`, `parabola`, `equiangular`, `intensity`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::Parabola => "parabola",
+            Self::Equiangular => "equiangular",
+            Self::Intensity => "intensity",
+        }
+    }
+}
+
 /// Removal of small connected regions of similar disparity (speckles).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SpeckleFilter {

@@ -145,6 +145,8 @@ pub struct RecordedSettings {
     pub keyframe_overlap: f64,
     /// [`OdometrySettings::loop_closure`].
     pub loop_closure: bool,
+    /// The matcher's subpixel fit ([`slam_disparity::Subpixel::name`]).
+    pub subpixel: &'static str,
 }
 
 impl OdometrySettings {
@@ -160,6 +162,7 @@ impl OdometrySettings {
             depth_taper: self.depth_taper,
             keyframe_overlap: self.keyframe_min_overlap,
             loop_closure: self.loop_closure,
+            subpixel: self.matcher.subpixel.name(),
         }
     }
 }
