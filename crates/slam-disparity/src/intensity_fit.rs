@@ -82,7 +82,8 @@ fn refit_pixel(left: &GrayView<'_>, right: &GrayView<'_>, radius: usize, x: usiz
     let (cp, cm, c) = (c_plus as f32, c_minus as f32, c0 as f32);
     let den = (cm - c).max(cp - c);
     let offset = if den > 0.0 { ((cm - cp) / (2.0 * den)).clamp(-0.5, 0.5) } else { 0.0 };
-    let refitted = (centre + half_span - best) as f32 + offset;
+    // (Signed: near zero disparity the least cost may lie at -1.)
+    let refitted = (centre as f32 + half_span as f32 - best as f32) + offset;
     ((refitted - d).abs() <= 1.0).then_some(refitted)
 }
 
@@ -280,6 +281,21 @@ mod tests {
             assert_eq!((part[0], part[4]), (0, 0));
             assert_eq!(part[1..4], all[1..4]);
         }
+    }
+
+    #[test]
+    fn disparities_near_zero_refit_without_overflow() {
+        let (w, h) = (64usize, 16usize);
+        // A true disparity of -0.5 px matched at 0.3 (integer winner 0): the least intensity
+        // SAD lies at -1, below the winner's integer.
+        let (l, r) = pair(w, h, -0.5);
+        let lv = GrayView { data: &l, width: w as u32, height: h as u32, stride: w };
+        let rv = GrayView { data: &r, width: w as u32, height: h as u32, stride: w };
+        let mut d = vec![0.3f32; w * h];
+        refit(&lv, &rv, 9, 1, &mut d);
+        let inner = d[8 * w + 32];
+        assert!((inner + 0.5).abs() < 0.1, "{inner}");
+        assert!(d.iter().all(|&v| (v - 0.3).abs() <= 1.0));
     }
 
     #[test]
