@@ -59,23 +59,17 @@ fn refit_pixel(left: &GrayView<'_>, right: &GrayView<'_>, radius: usize, x: usiz
     // Right pixels from x - radius - (centre + 2) to x + radius - (centre - 2).
     let right_start = x.checked_sub(radius + centre + half_span)?;
     let left_start = x.checked_sub(radius)?;
-    let m = 2 * radius + 1;
-    // costs[s] is the SAD at disparity centre + 2 - s.
+    let windows =
+        PixelWindows { left, right, m: 2 * radius + 1, rows: y - radius..=y + radius, left_start, right_start };
+    // costs[s] is the SAD at disparity centre + 2 - s. The winner and its neighbours first; the
+    // outer shift on the side the least of them lies, only when that is a neighbour (the fit
+    // then needs the cost beyond it).
     let mut costs = [0u32; SPAN];
-    let rows = y - radius..=y + radius;
-    let plain = |shifts: std::ops::Range<usize>, costs: &mut [u32; SPAN]| {
-        window_costs(left, right, m, rows.clone(), left_start, right_start, shifts, costs)
-    };
-    // The winner and its neighbours first; the outer shift on the side the least of them lies,
-    // only when that is a neighbour (the fit then needs the cost beyond it).
-    window_costs_16::<1, 3>(left, right, m, rows.clone(), left_start, right_start, &mut costs)
-        .or_else(|| plain(1..4, &mut costs))?;
+    windows.sums::<1, 3>(&mut costs)?;
     let best = [2usize, 1, 3].into_iter().min_by_key(|&s| costs[s]).unwrap_or(2);
     match best {
-        1 => window_costs_16::<0, 1>(left, right, m, rows.clone(), left_start, right_start, &mut costs)
-            .or_else(|| plain(0..1, &mut costs))?,
-        3 => window_costs_16::<4, 1>(left, right, m, rows.clone(), left_start, right_start, &mut costs)
-            .or_else(|| plain(4..5, &mut costs))?,
+        1 => windows.sums::<0, 1>(&mut costs)?,
+        3 => windows.sums::<4, 1>(&mut costs)?,
         _ => {}
     }
     let (c_plus, c0, c_minus) = (costs[best - 1], costs[best], costs[best + 1]);
@@ -87,107 +81,114 @@ fn refit_pixel(left: &GrayView<'_>, right: &GrayView<'_>, radius: usize, x: usiz
     ((refitted - d).abs() <= 1.0).then_some(refitted)
 }
 
-/// Window SADs of one pixel for the `shifts` (within `0..SPAN`): `costs[s]` compares the left
-/// window starting at column `left_start` with the right window starting at `right_start + s`,
-/// over `rows`. `None` (nothing written) when a window leaves the images.
-#[allow(clippy::too_many_arguments)]
-fn window_costs(
-    left: &GrayView<'_>,
-    right: &GrayView<'_>,
+/// The windows of one pixel: the left window of `m` columns from `left_start` over `rows`, and
+/// the right windows starting at `right_start + s` for the shifts `s` in `0..SPAN`.
+struct PixelWindows<'a, 'v> {
+    left: &'a GrayView<'v>,
+    right: &'a GrayView<'v>,
     m: usize,
     rows: std::ops::RangeInclusive<usize>,
     left_start: usize,
     right_start: usize,
-    shifts: std::ops::Range<usize>,
-    costs: &mut [u32; SPAN],
-) -> Option<()> {
-    let mut sums = [0u32; SPAN];
-    for r in rows {
-        let l = left.row(r).get(left_start..left_start + m)?;
-        let span = right.row(r).get(right_start..right_start + m + SPAN - 1)?;
-        for s in shifts.clone() {
-            let shifted = span.get(s..s + m)?;
-            *sums.get_mut(s)? += l.iter().zip(shifted).map(|(&a, &b)| u32::from(a.abs_diff(b))).sum::<u32>();
-        }
-    }
-    for s in shifts {
-        *costs.get_mut(s)? = *sums.get(s)?;
-    }
-    Some(())
 }
 
-/// [`window_costs`] for windows of at most 16 pixels on SSE2 (part of the x86-64 baseline):
-/// 16-byte rows masked to the window, one byte-SAD instruction per row and shift; `None` when
-/// the window is wider, a 16-byte row would leave the image (the caller then takes the plain
-/// loop) or the CPU is not x86-64.
-/// Writes the shifts `FIRST..FIRST + COUNT`.
-fn window_costs_16<const FIRST: usize, const COUNT: usize>(
-    left: &GrayView<'_>,
-    right: &GrayView<'_>,
-    m: usize,
-    rows: std::ops::RangeInclusive<usize>,
-    left_start: usize,
-    right_start: usize,
-    costs: &mut [u32; SPAN],
-) -> Option<()> {
-    #[cfg(target_arch = "x86_64")]
-    {
-        use std::arch::x86_64::*;
-        const LANES: usize = 16;
-        /// 16 set bytes, then 16 clear: bytes `16 - m..32 - m` keep the first `m` lanes.
-        const ONES: [u8; 2 * LANES] = {
-            let mut ones = [0u8; 2 * LANES];
-            let mut i = 0;
-            while i < LANES {
-                ones[i] = u8::MAX;
-                i += 1;
-            }
-            ones
-        };
-        if m > LANES || m == 0 || FIRST + COUNT > SPAN {
-            return None;
-        }
-        let (first, last) = (*rows.start(), *rows.end());
-        // The whole block each pointer walks over, checked once: every 16-byte row load
-        // below lies inside it.
-        let left_block = left.data.get(first * left.stride + left_start..last * left.stride + left_start + LANES)?;
-        let right_block =
-            right.data.get(first * right.stride + right_start..last * right.stride + right_start + LANES + SPAN - 1)?;
-        // The rows' own ends (the last one of a row must not read into the next row's start).
-        if left_start + LANES > left.width as usize || right_start + LANES + SPAN - 1 > right.width as usize {
-            return None;
-        }
-        let mask_bytes = ONES.get(LANES - m..2 * LANES - m)?;
-        // SAFETY: SSE2 is part of the x86-64 baseline. Row j of the left window starts at
-        // `j * stride` within `left_block`, and its 16 bytes end at most at the block's end
-        // (the block spans from the first row's start to the last row's start + 16); the right
-        // loads at `j * stride + s` (s < SPAN) end within `right_block` the same way. Loads are
-        // unaligned.
-        unsafe {
-            let mask = _mm_loadu_si128(mask_bytes.as_ptr().cast());
-            let mut acc = [_mm_setzero_si128(); COUNT];
-            for j in 0..=last - first {
-                let l = left_block.as_ptr().add(j * left.stride);
-                let r = right_block.as_ptr().add(j * right.stride + FIRST);
-                let lv = _mm_and_si128(_mm_loadu_si128(l.cast()), mask);
-                for (s, a) in acc.iter_mut().enumerate() {
-                    let rv = _mm_and_si128(_mm_loadu_si128(r.add(s).cast()), mask);
-                    *a = _mm_add_epi64(*a, _mm_sad_epu8(lv, rv));
-                }
-            }
-            for (c, a) in costs.iter_mut().skip(FIRST).zip(acc) {
-                // Two 64-bit partial sums (bytes 0-7 and 8-15).
-                let low = _mm_cvtsi128_si32(a) as u32;
-                let high = _mm_cvtsi128_si32(_mm_srli_si128::<8>(a)) as u32;
-                *c = low + high;
-            }
-            Some(())
-        }
+impl PixelWindows<'_, '_> {
+    /// Writes the window SADs of the shifts `FIRST..FIRST + COUNT` into `costs` (on SSE2 where
+    /// it applies, else by the plain loop); `None` (nothing written) when a window leaves the
+    /// images.
+    fn sums<const FIRST: usize, const COUNT: usize>(&self, costs: &mut [u32; SPAN]) -> Option<()> {
+        self.sums_16::<FIRST, COUNT>(costs).or_else(|| self.sums_plain::<FIRST, COUNT>(costs))
     }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        let _ = (left, right, m, rows, left_start, right_start, costs);
-        None
+
+    /// [`Self::sums`] by a plain loop over the window.
+    fn sums_plain<const FIRST: usize, const COUNT: usize>(&self, costs: &mut [u32; SPAN]) -> Option<()> {
+        let (m, shifts) = (self.m, FIRST..FIRST + COUNT);
+        let mut sums = [0u32; SPAN];
+        for r in self.rows.clone() {
+            let l = self.left.row(r).get(self.left_start..self.left_start + m)?;
+            let span = self.right.row(r).get(self.right_start..self.right_start + m + SPAN - 1)?;
+            for s in shifts.clone() {
+                let shifted = span.get(s..s + m)?;
+                *sums.get_mut(s)? += l.iter().zip(shifted).map(|(&a, &b)| u32::from(a.abs_diff(b))).sum::<u32>();
+            }
+        }
+        for s in shifts {
+            *costs.get_mut(s)? = *sums.get(s)?;
+        }
+        Some(())
+    }
+
+    /// [`Self::sums`] for windows of at most 16 pixels on SSE2 (part of the x86-64 baseline):
+    /// 16-byte rows masked to the window, one byte-SAD instruction per row and shift; `None`
+    /// when the window is wider, a 16-byte row would leave the image (the caller then takes
+    /// the plain loop) or the CPU is not x86-64.
+    fn sums_16<const FIRST: usize, const COUNT: usize>(&self, costs: &mut [u32; SPAN]) -> Option<()> {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::*;
+            const LANES: usize = 16;
+            /// 16 set bytes, then 16 clear: bytes `16 - m..32 - m` keep the first `m` lanes.
+            const ONES: [u8; 2 * LANES] = {
+                let mut ones = [0u8; 2 * LANES];
+                let mut i = 0;
+                while i < LANES {
+                    ones[i] = u8::MAX;
+                    i += 1;
+                }
+                ones
+            };
+            let (m, left_start, right_start) = (self.m, self.left_start, self.right_start);
+            if m > LANES || m == 0 || FIRST + COUNT > SPAN {
+                return None;
+            }
+            let (first, last) = (*self.rows.start(), *self.rows.end());
+            // The whole block each pointer walks over, checked once: every 16-byte row load
+            // below lies inside it.
+            let left_block = self
+                .left
+                .data
+                .get(first * self.left.stride + left_start..last * self.left.stride + left_start + LANES)?;
+            let right_block = self.right.data.get(
+                first * self.right.stride + right_start..last * self.right.stride + right_start + LANES + SPAN - 1,
+            )?;
+            // The rows' own ends (the last one of a row must not read into the next row's start).
+            if left_start + LANES > self.left.width as usize
+                || right_start + LANES + SPAN - 1 > self.right.width as usize
+            {
+                return None;
+            }
+            let mask_bytes = ONES.get(LANES - m..2 * LANES - m)?;
+            // SAFETY: SSE2 is part of the x86-64 baseline. Row j of the left window starts at
+            // `j * stride` within `left_block`, and its 16 bytes end at most at the block's end
+            // (the block spans from the first row's start to the last row's start + 16); the right
+            // loads at `j * stride + s` (s < SPAN) end within `right_block` the same way. Loads are
+            // unaligned.
+            unsafe {
+                let mask = _mm_loadu_si128(mask_bytes.as_ptr().cast());
+                let mut acc = [_mm_setzero_si128(); COUNT];
+                for j in 0..=last - first {
+                    let l = left_block.as_ptr().add(j * self.left.stride);
+                    let r = right_block.as_ptr().add(j * self.right.stride + FIRST);
+                    let lv = _mm_and_si128(_mm_loadu_si128(l.cast()), mask);
+                    for (s, a) in acc.iter_mut().enumerate() {
+                        let rv = _mm_and_si128(_mm_loadu_si128(r.add(s).cast()), mask);
+                        *a = _mm_add_epi64(*a, _mm_sad_epu8(lv, rv));
+                    }
+                }
+                for (c, a) in costs.iter_mut().skip(FIRST).zip(acc) {
+                    // Two 64-bit partial sums (bytes 0-7 and 8-15).
+                    let low = _mm_cvtsi128_si32(a) as u32;
+                    let high = _mm_cvtsi128_si32(_mm_srli_si128::<8>(a)) as u32;
+                    *c = low + high;
+                }
+                Some(())
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            let _ = costs;
+            None
+        }
     }
 }
 
@@ -212,13 +213,17 @@ mod tests {
         (l, r)
     }
 
+    /// A `width x height` view of `data`.
+    fn view(data: &[u8], width: usize, height: usize) -> GrayView<'_> {
+        GrayView { data, width: width as u32, height: height as u32, stride: width }
+    }
+
     #[test]
     fn refits_a_known_subpixel_shift_and_keeps_invalid_pixels() {
         let (w, h) = (96usize, 24usize);
         let truth = 10.3f32;
         let (l, r) = pair(w, h, truth);
-        let lv = GrayView { data: &l, width: w as u32, height: h as u32, stride: w };
-        let rv = GrayView { data: &r, width: w as u32, height: h as u32, stride: w };
+        let (lv, rv) = (view(&l, w, h), view(&r, w, h));
         // Start from a rough estimate (the integer next to the truth, or one off), invalid every 7th.
         let start: Vec<f32> = (0..w * h)
             .map(|i| {
@@ -256,15 +261,16 @@ mod tests {
     fn the_16_lane_sums_equal_the_plain_ones() {
         let (w, h) = (80usize, 20usize);
         let (l, r) = pair(w, h, 7.6);
-        let lv = GrayView { data: &l, width: w as u32, height: h as u32, stride: w };
-        let rv = GrayView { data: &r, width: w as u32, height: h as u32, stride: w };
+        let (lv, rv) = (view(&l, w, h), view(&r, w, h));
         let mut compared = 0;
         for m in [3usize, 9, 15] {
             for start in [0usize, 5, 40, 60] {
                 let (mut fast, mut plain) = ([0u32; SPAN], [0u32; SPAN]);
                 let rows = 2..=2 + m - 1;
-                if window_costs_16::<0, SPAN>(&lv, &rv, m, rows.clone(), start + 10, start, &mut fast).is_some() {
-                    assert!(window_costs(&lv, &rv, m, rows, start + 10, start, 0..SPAN, &mut plain).is_some());
+                let windows =
+                    PixelWindows { left: &lv, right: &rv, m, rows, left_start: start + 10, right_start: start };
+                if windows.sums_16::<0, SPAN>(&mut fast).is_some() {
+                    assert!(windows.sums_plain::<0, SPAN>(&mut plain).is_some());
                     assert_eq!(fast, plain, "window {m} at {start}");
                     assert!(fast.iter().all(|&c| c > 0));
                     compared += 1;
@@ -273,11 +279,13 @@ mod tests {
         }
         assert!(compared >= 9);
         // Wider windows take the plain loop.
-        assert!(window_costs_16::<0, SPAN>(&lv, &rv, 17, 0..=16, 20, 0, &mut [0; SPAN]).is_none());
+        let wide = PixelWindows { left: &lv, right: &rv, m: 17, rows: 0..=16, left_start: 20, right_start: 0 };
+        assert!(wide.sums_16::<0, SPAN>(&mut [0; SPAN]).is_none());
         // A part of the shifts writes only those.
         let (mut part, mut all) = ([0u32; SPAN], [0u32; SPAN]);
-        if window_costs_16::<1, 3>(&lv, &rv, 9, 2..=10, 30, 10, &mut part).is_some() {
-            assert!(window_costs(&lv, &rv, 9, 2..=10, 30, 10, 0..SPAN, &mut all).is_some());
+        let windows = PixelWindows { left: &lv, right: &rv, m: 9, rows: 2..=10, left_start: 30, right_start: 10 };
+        if windows.sums_16::<1, 3>(&mut part).is_some() {
+            assert!(windows.sums_plain::<0, SPAN>(&mut all).is_some());
             assert_eq!((part[0], part[4]), (0, 0));
             assert_eq!(part[1..4], all[1..4]);
         }
@@ -289,8 +297,7 @@ mod tests {
         // A true disparity of -0.5 px matched at 0.3 (integer winner 0): the least intensity
         // SAD lies at -1, below the winner's integer.
         let (l, r) = pair(w, h, -0.5);
-        let lv = GrayView { data: &l, width: w as u32, height: h as u32, stride: w };
-        let rv = GrayView { data: &r, width: w as u32, height: h as u32, stride: w };
+        let (lv, rv) = (view(&l, w, h), view(&r, w, h));
         let mut d = vec![0.3f32; w * h];
         refit(&lv, &rv, 9, 1, &mut d);
         let inner = d[8 * w + 32];
@@ -302,8 +309,7 @@ mod tests {
     fn a_fit_never_moves_a_result_by_more_than_a_pixel() {
         let (w, h) = (64usize, 16usize);
         let (l, r) = pair(w, h, 20.0);
-        let lv = GrayView { data: &l, width: w as u32, height: h as u32, stride: w };
-        let rv = GrayView { data: &r, width: w as u32, height: h as u32, stride: w };
+        let (lv, rv) = (view(&l, w, h), view(&r, w, h));
         // Far from the truth: whatever the intensities say nearby, the result stays within 1 px.
         let mut d = vec![5.0f32; w * h];
         refit(&lv, &rv, 9, 1, &mut d);
