@@ -1,6 +1,6 @@
 //! Voxel-grid downsampling: one point per occupied voxel, in O(n) with a hashed grid.
 
-use nalgebra::{Matrix3, Point3, Vector3};
+use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 
 use crate::error::{Error, Result};
 use crate::point_cloud::PointCloud;
@@ -304,6 +304,29 @@ pub fn occupied_voxel_count(positions: &[Point3<f32>], voxel_m: f32) -> Result<u
 pub fn voxel_downsample(cloud: &PointCloud, voxel_m: f32, mode: VoxelMode) -> Result<PointCloud> {
     cloud.validate()?;
     let (ids, n_voxels) = voxel_ids(&cloud.positions, voxel_m)?;
+    downsample_by_ids(cloud, &ids, n_voxels, mode)
+}
+
+/// [`voxel_downsample`] on the voxels of another frame: a point `p` falls into the cube of
+/// `grid_from_cloud * p`, and the output stays in `cloud`'s own frame.
+///
+/// A camera frame's cloud keyed on the world's grid (with its estimated pose) has its
+/// centroids on the same voxels as a map downsampled in the world, so the two clouds sample
+/// the same patches of a surface instead of patches shifted by the camera's motion.
+pub fn voxel_downsample_on_grid(
+    cloud: &PointCloud,
+    voxel_m: f32,
+    mode: VoxelMode,
+    grid_from_cloud: &Isometry3<f32>,
+) -> Result<PointCloud> {
+    cloud.validate()?;
+    let moved: Vec<Point3<f32>> = cloud.positions.iter().map(|p| grid_from_cloud * p).collect();
+    let (ids, n_voxels) = voxel_ids(&moved, voxel_m)?;
+    downsample_by_ids(cloud, &ids, n_voxels, mode)
+}
+
+/// One point per voxel id (`ids[i]` is point `i`'s voxel, `u32::MAX` for none).
+fn downsample_by_ids(cloud: &PointCloud, ids: &[u32], n_voxels: usize, mode: VoxelMode) -> Result<PointCloud> {
     match mode {
         VoxelMode::First => {
             let mut first = Vec::with_capacity(n_voxels);
@@ -316,7 +339,7 @@ pub fn voxel_downsample(cloud: &PointCloud, voxel_m: f32, mode: VoxelMode) -> Re
             }
             cloud.select(&first)
         }
-        VoxelMode::Centroid => Ok(centroids(cloud, &ids, n_voxels)),
+        VoxelMode::Centroid => Ok(centroids(cloud, ids, n_voxels)),
     }
 }
 
@@ -497,6 +520,32 @@ mod tests {
                 assert!((f64::from(got) - mean).abs() <= 0.5 + 1e-9, "channel {ch}: {got} vs {mean}");
             }
         }
+    }
+
+    #[test]
+    fn on_grid_centroids_group_points_by_the_other_frames_voxels() {
+        let cloud = random_cloud(20_000, 3);
+        let voxel = 0.2;
+        let grid_from_cloud = Isometry3::new(Vector3::new(0.37, -0.11, 0.05), Vector3::new(0.02, -0.3, 0.1));
+        let out = voxel_downsample_on_grid(&cloud, voxel, VoxelMode::Centroid, &grid_from_cloud).unwrap();
+        // The same as moving the cloud onto the grid, downsampling there and moving back.
+        let moved: Vec<Point3<f32>> = cloud.positions.iter().map(|p| grid_from_cloud * p).collect();
+        let truth = reference(&PointCloud { positions: moved.clone(), ..Default::default() }, voxel);
+        assert_eq!(out.len(), truth.len());
+        for p in &out.positions {
+            let k = [0, 1, 2].map(|a| (f64::from((grid_from_cloud * p)[a]) / f64::from(voxel)).floor() as i64);
+            let members = &truth[&k];
+            let n = members.len() as f64;
+            for a in 0..3 {
+                let mean = members.iter().map(|&i| f64::from(cloud.positions[i][a])).sum::<f64>() / n;
+                assert!((f64::from(p[a]) - mean).abs() < 1e-5, "axis {a}: {} vs {mean}", p[a]);
+            }
+        }
+        // The identity grid is the cloud's own.
+        let own = voxel_downsample(&cloud, voxel, VoxelMode::Centroid).unwrap();
+        let same = voxel_downsample_on_grid(&cloud, voxel, VoxelMode::Centroid, &Isometry3::identity()).unwrap();
+        assert_eq!(own.positions, same.positions);
+        assert_eq!(own.colors, same.colors);
     }
 
     #[test]

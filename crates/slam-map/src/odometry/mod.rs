@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 use nalgebra::{Isometry3, Matrix6};
 use serde::Serialize;
 use slam_camera::{StereoFrame, StereoRig};
-use slam_cloud::{PointCloud, VoxelMode, occupied_voxel_count, uniform_sample, voxel_downsample};
+use slam_cloud::{PointCloud, VoxelMode, occupied_voxel_count, uniform_sample, voxel_downsample_on_grid};
 use slam_disparity::{DisparityImage, Matcher, MatcherParams, SpeckleFilter};
 use slam_icp::{Method, PrepareSettings, PreparedCloud, Registration, RegistrationSettings, RobustKernel, Workspace};
 
@@ -150,6 +150,14 @@ pub struct StereoOdometry {
     frames: Vec<(usize, Isometry3<f64>, f64)>,
     last_pose: Isometry3<f64>,
     velocity: Isometry3<f64>,
+    /// Estimated world pose of the camera for the frame being processed, chosen when the
+    /// previous frame came in: its registration cloud is keyed on the world's voxels through it
+    /// ([`CloudStage::registration_cloud`]).
+    frame_grid: Isometry3<f64>,
+    /// The same for the frame after it: the constant-velocity pose two frames past the last
+    /// processed one, known before this frame registers, so that the next frame's clouds are
+    /// the same whether they are computed ahead or in line.
+    next_grid: Isometry3<f64>,
     /// Frames registered in a row (0 after a failure): the velocity is measured from 2 on.
     tracked_frames: usize,
     graph: PoseGraph,
@@ -241,7 +249,19 @@ impl CloudStage {
 
     /// The registration cloud of a back-projected cloud: voxel centroids (or, for the
     /// point-to-point metrics, a uniform sample as large), thinned in the soft depth band.
-    fn registration_cloud(&self, cloud: &PointCloud, frame_index: usize) -> Result<PointCloud> {
+    /// The voxels are the world's, through `T_world_camera`, an estimate of the frame's pose:
+    /// the local map is downsampled on the same grid, so a frame's centroids and the map's
+    /// sample the same patches of a surface. On a grid of the camera's own, every centroid
+    /// would sit offset from the map's by the camera's motion modulo a voxel, nearly the same
+    /// offset for every pair along a plane, and the photometric term's linear intensity model,
+    /// extrapolated over it, would bias the pose.
+    #[allow(non_snake_case)]
+    fn registration_cloud(
+        &self,
+        cloud: &PointCloud,
+        frame_index: usize,
+        T_world_camera: &Isometry3<f64>,
+    ) -> Result<PointCloud> {
         if cloud.is_empty() {
             return Ok(PointCloud::default());
         }
@@ -252,7 +272,8 @@ impl CloudStage {
                 voxels => uniform_sample(cloud, cloud.len().div_ceil(voxels))?,
             }
         } else {
-            voxel_downsample(cloud, self.voxel_m, VoxelMode::Centroid)?
+            let grid: Isometry3<f32> = nalgebra::convert(*T_world_camera);
+            voxel_downsample_on_grid(cloud, self.voxel_m, VoxelMode::Centroid, &grid)?
         };
         self.taper_far_points(&mut down, frame_index)?;
         Ok(down)
@@ -398,6 +419,8 @@ impl StereoOdometry {
             frames: Vec::new(),
             last_pose: Isometry3::identity(),
             velocity: Isometry3::identity(),
+            frame_grid: Isometry3::identity(),
+            next_grid: Isometry3::identity(),
             tracked_frames: 0,
             graph: PoseGraph::new(),
             loops: Vec::new(),
@@ -651,6 +674,7 @@ impl StereoOdometry {
     ) -> Result<FrameReport> {
         let start = Instant::now();
         self.check_frame(frame, motion_prior)?;
+        self.advance_grids();
         let params = *self.matcher.params();
         let stage = self.settled_cloud_stage();
         let precomputed = match self.ahead.take() {
@@ -678,6 +702,7 @@ impl StereoOdometry {
             _ => Matcher::new(params)?.with_path(self.matcher.path()),
         };
         let mut buffer = self.spare_disparity.take().unwrap_or_else(|| DisparityImage::new_invalid(0, 0));
+        let grid = self.next_grid;
         std::thread::scope(|scope| {
             let job = scope.spawn(move || {
                 let t = Instant::now();
@@ -686,7 +711,7 @@ impl StereoOdometry {
                 let t = Instant::now();
                 let clouds = matched.map_err(Error::from).and_then(|()| {
                     let cloud = stage.back_project(&mut buffer, next)?;
-                    let down = stage.registration_cloud(&cloud, next.index)?;
+                    let down = stage.registration_cloud(&cloud, next.index, &grid)?;
                     Ok(AheadClouds { stage, cloud, down, elapsed: t.elapsed() })
                 });
                 (matcher, buffer, elapsed, clouds)
@@ -723,6 +748,7 @@ impl StereoOdometry {
     ) -> Result<FrameReport> {
         let start = Instant::now();
         self.check_frame(frame, motion_prior)?;
+        self.advance_grids();
         let pixels = frame.width() as usize * frame.height() as usize;
         if (disparity.width, disparity.height) != (frame.width(), frame.height()) || disparity.data_px.len() != pixels {
             return Err(Error::InvalidSetting {
@@ -749,6 +775,12 @@ impl StereoOdometry {
             disparity.data_px.iter().map(|&d| if d.is_finite() && d > 0.0 { d } else { DisparityImage::INVALID }),
         );
         self.process_disparity(frame, motion_prior, start, None)
+    }
+
+    /// Moves on to the next frame's grid pose (`frame_grid`, `next_grid`), as a frame comes in.
+    fn advance_grids(&mut self) {
+        self.frame_grid = self.next_grid;
+        self.next_grid = self.last_pose * self.velocity * self.velocity;
     }
 
     /// The constant-velocity motion from the last frame to a frame at `timestamp_s`: the last
@@ -822,7 +854,7 @@ impl StereoOdometry {
                     (Some(v), Some(_)) => v,
                     _ => self.resolve_scene_sizes(&mut cloud)?,
                 };
-                let down = self.cloud_stage().registration_cloud(&cloud, frame.index)?;
+                let down = self.cloud_stage().registration_cloud(&cloud, frame.index, &self.frame_grid)?;
                 (cloud, down, voxel_m)
             }
         };
@@ -1269,11 +1301,24 @@ mod tests {
     /// when the odometry is fed the renderer's exact disparities (plus `shift_px`) instead of
     /// matched ones.
     fn exact_disparity_error(preset: Preset, frames: usize, shift_px: f32, settings: OdometrySettings) -> f64 {
-        let config = SimConfig { width: 320, height: 240, seed: 42, ..SimConfig::default() };
+        exact_disparity_errors(preset, (320, 240), frames, shift_px, settings).0
+    }
+
+    /// The worst and the RMS translation error (metres) over the first `frames` frames of a
+    /// preset rendered at `size` when the odometry is fed the renderer's exact disparities
+    /// (plus `shift_px`).
+    fn exact_disparity_errors(
+        preset: Preset,
+        (width, height): (u32, u32),
+        frames: usize,
+        shift_px: f32,
+        settings: OdometrySettings,
+    ) -> (f64, f64) {
+        let config = SimConfig { width, height, seed: 42, ..SimConfig::default() };
         let seq = preset.sequence(&config).unwrap();
         let mut odo = StereoOdometry::new(*seq.rig(), settings).unwrap();
         let first_inv = seq.poses()[0].inverse();
-        let mut worst: f64 = 0.0;
+        let (mut worst, mut sum_sq): (f64, f64) = (0.0, 0.0);
         for i in 0..frames {
             let sim = seq.frame(i).unwrap();
             let truth: Vec<f32> = sim.disparity_px.iter().map(|d| d + shift_px).collect();
@@ -1282,8 +1327,9 @@ mod tests {
             let report = odo.process_with_disparity(&frame, &truth, None).unwrap();
             let error = (first_inv * seq.poses()[i]).inverse() * report.T_world_camera;
             worst = worst.max(error.translation.vector.norm());
+            sum_sq += error.translation.vector.norm_squared();
         }
-        worst
+        (worst, (sum_sq / frames.max(1) as f64).sqrt())
     }
 
     #[test]
@@ -1465,6 +1511,26 @@ mod tests {
             let worst = exact_disparity_error(preset, 12, 0.0, settings.clone());
             eprintln!("{preset:?} with exact disparities: worst {:.2} mm", worst * 1e3);
             assert!(worst < 0.004, "{preset:?}: {:.2} mm off with exact disparities", worst * 1e3);
+        }
+    }
+
+    #[test]
+    fn frames_keyed_on_the_world_grid_halve_the_exact_disparity_error() {
+        // With exact disparities what is left is the registration's own error, mostly the
+        // photometric term's: a frame downsampled on a grid of its own had its centroids offset
+        // from the map's by the camera's motion modulo a voxel, the same offset for every pair
+        // along a wall, and the linear intensity model extrapolated over it biased each pose
+        // (RMS over 24 frames at 640x480: lateral 2.28 mm, frontal 1.62 mm). On the world's
+        // grid, through the predicted pose, the same runs give 1.15 and 0.95 mm.
+        let settings = OdometrySettings { loop_closure: false, ..OdometrySettings::default() };
+        for preset in [Preset::Lateral, Preset::Frontal] {
+            let (worst, rms) = exact_disparity_errors(preset, (640, 480), 24, 0.0, settings.clone());
+            eprintln!(
+                "{preset:?} with exact disparities at 640x480: RMS {:.2} mm, worst {:.2} mm",
+                rms * 1e3,
+                worst * 1e3
+            );
+            assert!(rms < 0.0014, "{preset:?}: RMS {:.2} mm with exact disparities", rms * 1e3);
         }
     }
 
