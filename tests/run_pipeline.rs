@@ -45,6 +45,7 @@ fn check_outputs(dir: &Path, frames: usize) {
     // The settings that change what the registration sees are recorded with the results.
     assert_eq!(report["settings"]["photometric"], 100.0);
     assert_eq!(report["settings"]["kernel_voxels"], 0.5);
+    assert_eq!(report["settings"]["kernel_spread"], 0.6);
     assert_eq!(report["settings"]["subpixel"], "intensity");
 }
 

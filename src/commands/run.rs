@@ -40,10 +40,15 @@ pub struct RunArgs {
     /// error it causes (0: plain plane covariances).
     #[arg(long, default_value_t = OdometrySettings::default().disparity_sigma_px)]
     pub disparity_sigma: f64,
-    /// Huber kernel of the frame-to-map registration, in registration voxels (0: plain least
-    /// squares); the registration converges without it first, then refines with it.
+    /// Huber kernel of the frame-to-map registration, in registration voxels, used when
+    /// --huber-spread is 0 (0: plain least squares, whatever --huber-spread says); the
+    /// registration converges without it first, then refines with it.
     #[arg(long, default_value_t = 0.5)]
     pub huber: f64,
+    /// Huber threshold of the frame-to-map registration as a multiple of each iteration's RMS
+    /// pair distance, so that it follows the scene's noise (0: the fixed --huber scale).
+    #[arg(long, default_value_t = OdometrySettings::default().kernel_spread)]
+    pub huber_spread: f64,
     /// Weight of the photometric term of GICP and point-to-plane: the frame's intensities are
     /// matched against the local map's intensity gradients along its surfaces, which holds the
     /// motion along textured walls and floors (0: geometry only).
@@ -140,6 +145,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         disparity_sigma_px: args.disparity_sigma,
         disparity_offset_px: args.disparity_offset,
         kernel: if args.huber > 0.0 { slam_icp::RobustKernel::Huber(args.huber) } else { slam_icp::RobustKernel::None },
+        kernel_spread: args.huber_spread,
         loop_closure: !args.no_loop_closure,
         depth_taper: args.depth_taper,
         photometric_weight: args.photometric,

@@ -31,12 +31,15 @@ fn auto_num_disparities(rig: &StereoRig) -> u32 {
     ((rig.focal_baseline() / 3.0 / 16.0).ceil() * 16.0).clamp(64.0, 128.0) as u32
 }
 
-/// The `slam-rs run` flags `Slam` and `run` take as keywords (`--huber`, `--disparity-offset`,
-/// `--depth-taper`, `--keyframe-overlap`, `--photometric`, `--photometric-huber`).
+/// The `slam-rs run` flags `Slam` and `run` take as keywords (`--huber`, `--huber-spread`,
+/// `--disparity-offset`, `--depth-taper`, `--keyframe-overlap`, `--photometric`,
+/// `--photometric-huber`).
 #[derive(Debug, Clone, Copy)]
 struct RunFlags {
     /// Huber kernel scale in registration voxels; 0: plain least squares.
     huber: f64,
+    /// Huber threshold as a multiple of each iteration's RMS pair distance; 0: `huber`'s scale.
+    huber_spread: f64,
     /// Added to every disparity before back-projection, pixels.
     disparity_offset: f64,
     /// Soft depth limit band, a fraction of the depth limit; 0: a hard cut.
@@ -60,6 +63,7 @@ impl RunFlags {
             return Err(invalid(format!("disparity_offset = {} must be finite", self.disparity_offset)));
         }
         s.kernel = if self.huber > 0.0 { RobustKernel::Huber(self.huber) } else { RobustKernel::None };
+        s.kernel_spread = self.huber_spread;
         s.disparity_offset_px = self.disparity_offset;
         s.depth_taper = self.depth_taper;
         s.keyframe_min_overlap = self.keyframe_overlap;
@@ -133,12 +137,13 @@ impl PySlam {
     /// A pipeline for frames of `rig` (a `StereoRig`). `voxel` (metres) defaults to the first
     /// frame's median depth / 60; `max_depth` to `fx * baseline / 3`; `num_disparities` to
     /// `fx * baseline / 3 m` rounded up to 16 within 64..128. `huber` (voxels, 0: none),
+    /// `huber_spread` (a multiple of the pairs' RMS distance, 0: `huber`'s fixed scale),
     /// `disparity_offset` (pixels), `depth_taper` (0: a hard depth cut), `keyframe_overlap`
     /// (0: keyframes by motion only), `photometric` (0: geometry only) and `photometric_huber`
     /// are the `slam-rs run` flags of the same names.
     #[new]
     #[pyo3(signature = (rig, *, method="gicp", voxel=None, max_depth=None, num_disparities=None, loop_closure=true,
-        max_iterations=30, local_map_keyframes=5, min_fitness=0.3, huber=0.5, disparity_offset=0.0, depth_taper=0.0,
+        max_iterations=30, local_map_keyframes=5, min_fitness=0.3, huber=0.5, huber_spread=0.6, disparity_offset=0.0, depth_taper=0.0,
         keyframe_overlap=0.0, photometric=100.0, photometric_huber=0.75))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -152,6 +157,7 @@ impl PySlam {
         local_map_keyframes: usize,
         min_fitness: f64,
         huber: f64,
+        huber_spread: f64,
         disparity_offset: f64,
         depth_taper: f32,
         keyframe_overlap: f64,
@@ -169,7 +175,15 @@ impl PySlam {
             max_iterations,
             local_map_keyframes,
             min_fitness,
-            RunFlags { huber, disparity_offset, depth_taper, keyframe_overlap, photometric, photometric_huber },
+            RunFlags {
+                huber,
+                huber_spread,
+                disparity_offset,
+                depth_taper,
+                keyframe_overlap,
+                photometric,
+                photometric_huber,
+            },
         )?;
         Ok(Self { inner: StereoOdometry::new(rig, s).py()?, next_index: 0 })
     }
@@ -390,7 +404,8 @@ fn open_input(input: &Bound<'_, PyAny>) -> PyResult<Box<dyn StereoSource>> {
 /// instead of matching (as `slam-rs run --disparity-dir`; frames without one are skipped).
 #[pyfunction]
 #[pyo3(signature = (input, out=None, *, method="gicp", voxel=None, max_depth=None, num_disparities=None,
-    loop_closure=true, max_frames=None, huber=0.5, disparity_offset=0.0, depth_taper=0.0, keyframe_overlap=0.0,
+    loop_closure=true, max_frames=None, huber=0.5, huber_spread=0.6, disparity_offset=0.0, depth_taper=0.0,
+    keyframe_overlap=0.0,
     photometric=100.0, photometric_huber=0.75, odometry=None, disparity_dir=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn run<'py>(
@@ -404,6 +419,7 @@ pub fn run<'py>(
     loop_closure: bool,
     max_frames: Option<usize>,
     huber: f64,
+    huber_spread: f64,
     disparity_offset: f64,
     depth_taper: f32,
     keyframe_overlap: f64,
@@ -426,7 +442,15 @@ pub fn run<'py>(
         defaults.max_iterations,
         defaults.local_map_keyframes,
         defaults.min_fitness,
-        RunFlags { huber, disparity_offset, depth_taper, keyframe_overlap, photometric, photometric_huber },
+        RunFlags {
+            huber,
+            huber_spread,
+            disparity_offset,
+            depth_taper,
+            keyframe_overlap,
+            photometric,
+            photometric_huber,
+        },
     )?;
     let num_disparities = s.matcher.num_disparities;
     let recorded = s.recorded();

@@ -139,6 +139,21 @@ def test_photometric_keywords(lateral):
         slam_rs.run(lateral, photometric_huber=float("nan"))
 
 
+def test_huber_spread_keyword(lateral):
+    # The kernel follows each iteration's pair distances by default (0.6 x their RMS); 0 goes
+    # back to the fixed scale of `huber` in voxels. Both track the preset, and end apart.
+    ends = {}
+    for spread in (0.6, 0.0):
+        result = slam_rs.run(lateral, loop_closure=False, huber_spread=spread)
+        assert result["metrics"]["ate"]["translation_m"]["rmse"] < 0.05
+        assert result["settings"]["kernel_spread"] == spread
+        ends[spread] = result["trajectory"][-1]
+    np.testing.assert_array_equal(slam_rs.run(lateral, loop_closure=False)["trajectory"][-1], ends[0.6])
+    assert np.abs(ends[0.6] - ends[0.0]).max() > 1e-6
+    with pytest.raises(slam_rs.InvalidInputError, match="kernel_spread"):
+        slam_rs.Slam(lateral.rig, huber_spread=-1.0)
+
+
 def test_run_writes_outputs_and_evaluates(lateral, tmp_path):
     result = slam_rs.run(lateral, out=tmp_path, loop_closure=False)
     assert result["frames"] == 8 and result["trajectory"].shape == (8, 4, 4)

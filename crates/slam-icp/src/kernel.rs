@@ -47,6 +47,23 @@ impl RobustKernel {
         }
     }
 
+    /// This kernel's shape at scale `multiple` times the RMS of residual norms whose squares
+    /// sum to `sum_sq` over `count` residuals; itself for `multiple <= 0`, no residuals or
+    /// [`RobustKernel::None`].
+    pub fn at_spread(self, multiple: f64, sum_sq: f64, count: usize) -> Self {
+        if !(multiple > 0.0 && count > 0 && sum_sq > 0.0) {
+            return self;
+        }
+        let c = multiple * (sum_sq / count as f64).sqrt();
+        match self {
+            RobustKernel::None => RobustKernel::None,
+            RobustKernel::Huber(_) => RobustKernel::Huber(c),
+            RobustKernel::Cauchy(_) => RobustKernel::Cauchy(c),
+            RobustKernel::GemanMcClure(_) => RobustKernel::GemanMcClure(c),
+            RobustKernel::Tukey(_) => RobustKernel::Tukey(c),
+        }
+    }
+
     /// The scale parameter, if any.
     pub fn scale(&self) -> Option<f64> {
         match *self {

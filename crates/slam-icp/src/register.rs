@@ -72,6 +72,8 @@ struct ChunkStats {
     energy: f64,
     /// Sum of the absolute intensity residuals of the matched pairs (photometric term).
     photo_abs_sum: f64,
+    /// Sum of the squared distances of the matched pairs (the geometric kernel's spread).
+    dist2_sum: f64,
 }
 
 /// Reusable buffers of the registration loop (no allocation per iteration; reuse one
@@ -133,9 +135,11 @@ fn validate(settings: &RegistrationSettings) -> Result<()> {
     {
         return bad(format!("robust kernel scale = {c} must be positive"));
     }
-    for (name, v) in
-        [("photometric_weight", settings.photometric_weight), ("photometric_huber", settings.photometric_huber)]
-    {
+    for (name, v) in [
+        ("photometric_weight", settings.photometric_weight),
+        ("photometric_huber", settings.photometric_huber),
+        ("kernel_spread", settings.kernel_spread),
+    ] {
         if !(v.is_finite() && v >= 0.0) {
             return bad(format!("{name} = {v} must be finite and >= 0"));
         }
@@ -276,7 +280,7 @@ fn iterate(
     let max_d2 = (max_corr_m * max_corr_m).min(f32::MAX as f64) as f32;
     let t32: Isometry3<f32> = nalgebra::convert(*t);
     let (src_hs, tgt_hs) = (inp.src_hs, inp.tgt_hs);
-    // The residuals' spread is only read by the photometric kernel.
+    // The intensity residuals' spread is only read by the photometric kernel.
     let spread_of = inp.photometric.filter(|_| s.photometric_huber > 0.0);
 
     // Pass 1: nearest neighbours.
@@ -314,6 +318,7 @@ fn iterate(
                 continue;
             }
             st.energy += d2 as f64;
+            st.dist2_sum += d2 as f64;
             pair.target = idx;
             pair.dist2 = d2;
             if let (Some(a), Some(b)) = (src_hs, tgt_hs) {
@@ -336,8 +341,10 @@ fn iterate(
     let mut hs_sum = 0.0f64;
     let mut energy = 0.0f64;
     let mut photo_abs = 0.0f64;
+    let mut dist2_sum = 0.0f64;
     for st in &ws.stats {
         photo_abs += st.photo_abs_sum;
+        dist2_sum += st.dist2_sum;
         matched += st.matched;
         hs_sum += st.hs_sum;
         energy += st.energy;
@@ -359,7 +366,7 @@ fn iterate(
     let rot = t.rotation.to_rotation_matrix();
     let r = *rot.matrix();
     let colour_sigma = s.colour_weight_sigma.map(|v| v as f64);
-    let kernel = s.kernel;
+    let kernel = s.kernel.at_spread(s.kernel_spread, dist2_sum, matched);
     let method = s.method;
     let tgt_normals = inp.tgt_normals;
     let photometric_weight = s.photometric_weight;

@@ -116,6 +116,12 @@ pub struct RegistrationSettings {
     pub max_correspondence_m: f64,
     /// Robust kernel on the residual norm.
     pub kernel: RobustKernel,
+    /// When positive, `kernel`'s scale in each iteration is this multiple of the RMS distance
+    /// of that iteration's pairs (those within `max_correspondence_m`) instead of the scale it
+    /// was given, so that the kernel follows the noise of the clouds at hand; `kernel` still
+    /// chooses the shape, and `RobustKernel::None` stays plain least squares. `0`: the given
+    /// scale, in metres.
+    pub kernel_spread: f64,
     /// Use every k-th source point (uniform sampling; 1 = all).
     pub sampling_stride: usize,
     /// Maximum iterations per pyramid level.
@@ -157,6 +163,7 @@ impl Default for RegistrationSettings {
             method: Method::Gicp,
             max_correspondence_m: 1.0,
             kernel: RobustKernel::None,
+            kernel_spread: 0.0,
             sampling_stride: 1,
             max_iterations: 30,
             rotation_eps_rad: 1e-5,

@@ -95,6 +95,56 @@ fn robust_kernels_and_rejections_still_recover_the_transform() {
 }
 
 #[test]
+fn a_kernel_at_the_residual_spread_follows_the_scale_of_the_clouds() {
+    // A noisy source with a fifth of its points displaced: the same pair in metres and in
+    // decimetres (every coordinate x10) must register to the same rotation and a 10x
+    // translation when the Huber kernel sits at a multiple of the pairs' RMS distance; a kernel
+    // fixed in metres cuts the two at different points of their residual distributions.
+    use rand::{Rng, SeedableRng};
+    let target_cloud = bumpy_surface(40, 5);
+    let truth = random_transform(0.05, 0.03, 11);
+    let mut source_cloud = target_cloud.clone();
+    source_cloud.transform(&truth.inverse());
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    for (i, p) in source_cloud.positions.iter_mut().enumerate() {
+        let lift = if i % 5 == 0 { 0.05 } else { 0.0 };
+        p.z += rng.random_range(-0.004..0.004) + lift;
+    }
+    let scaled = |cloud: &slam_cloud::PointCloud, f: f32| {
+        let mut c = cloud.clone();
+        c.positions.iter_mut().for_each(|p| p.coords *= f);
+        c
+    };
+    let prep = PrepareSettings::default();
+    let run = |kernel: RobustKernel, spread: f64, f: f64| {
+        let s = RegistrationSettings {
+            kernel,
+            kernel_spread: spread,
+            max_correspondence_m: 0.5 * f,
+            translation_eps_m: 1e-9 * f,
+            ..fine_settings(Method::PointToPlane)
+        };
+        let src = scaled(&source_cloud, f as f32);
+        let tgt = scaled(&target_cloud, f as f32);
+        register_clouds(&src, &tgt, &Isometry3::identity(), &prep, &s).unwrap().T_target_source
+    };
+    let difference = |a: &Isometry3<f64>, b: &Isometry3<f64>| {
+        let b = Isometry3::from_parts(Translation3::from(b.translation.vector / 10.0), b.rotation);
+        pose_error(a, &b)
+    };
+    let (rot, trans) = difference(&run(RobustKernel::Huber(1.0), 0.6, 1.0), &run(RobustKernel::Huber(1.0), 0.6, 10.0));
+    assert!(rot < 1e-6 && trans < 1e-6, "spread kernel: {rot} rad, {trans} m apart");
+    let (rot_fixed, _) =
+        difference(&run(RobustKernel::Huber(0.01), 0.0, 1.0), &run(RobustKernel::Huber(0.01), 0.0, 10.0));
+    assert!(rot_fixed > 100.0 * rot.max(1e-9), "fixed kernel: only {rot_fixed} rad apart");
+    // And it recovers the motion: the displaced fifth barely pulls it.
+    let plain = pose_error(&run(RobustKernel::None, 0.0, 1.0), &truth);
+    let robust = pose_error(&run(RobustKernel::Huber(1.0), 0.6, 1.0), &truth);
+    eprintln!("plain {plain:?}, spread kernel {robust:?}, fixed kernels {rot_fixed} rad apart");
+    assert!(robust.1 < 0.5 * plain.1, "spread kernel {robust:?} against plain {plain:?}");
+}
+
+#[test]
 fn a_plane_and_a_corridor_are_reported_degenerate() {
     for corridor in [false, true] {
         let cloud = planes(40, corridor, 3);

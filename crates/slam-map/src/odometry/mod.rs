@@ -385,9 +385,11 @@ impl StereoOdometry {
                 message: format!("{t} must be a fraction of the depth limit in [0, 1)"),
             });
         }
-        for (name, v) in
-            [("photometric_weight", settings.photometric_weight), ("photometric_huber", settings.photometric_huber)]
-        {
+        for (name, v) in [
+            ("photometric_weight", settings.photometric_weight),
+            ("photometric_huber", settings.photometric_huber),
+            ("kernel_spread", settings.kernel_spread),
+        ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(Error::InvalidSetting { name, message: format!("{v} must be finite and >= 0") });
             }
@@ -627,6 +629,7 @@ impl StereoOdometry {
         RegistrationSettings {
             method: self.settings.method,
             kernel: kernel_in_metres(self.settings.kernel, f64::from(voxel_m)),
+            kernel_spread: self.settings.kernel_spread,
             max_iterations: self.settings.max_iterations,
             rotation_eps_rad: 1e-4,
             translation_eps_m: 1e-2 * f64::from(voxel_m),
@@ -1665,9 +1668,14 @@ mod tests {
         for bad in [-1.0, f64::NAN, f64::INFINITY] {
             let weight = OdometrySettings { photometric_weight: bad, ..OdometrySettings::default() };
             let huber = OdometrySettings { photometric_huber: bad, ..OdometrySettings::default() };
+            let spread = OdometrySettings { kernel_spread: bad, ..OdometrySettings::default() };
             assert!(matches!(
                 StereoOdometry::new(rig, weight),
                 Err(Error::InvalidSetting { name: "photometric_weight", .. })
+            ));
+            assert!(matches!(
+                StereoOdometry::new(rig, spread),
+                Err(Error::InvalidSetting { name: "kernel_spread", .. })
             ));
             assert!(matches!(
                 StereoOdometry::new(rig, huber),

@@ -39,8 +39,14 @@ pub struct OdometrySettings {
     /// Error metric of the frame-to-map registration.
     pub method: Method,
     /// Robust kernel of the frame-to-map registration, its scale in registration voxels (the
-    /// voxel is scene-dependent, so a scale in metres could not suit rooms and roads alike).
+    /// voxel is scene-dependent, so a scale in metres could not suit rooms and roads alike),
+    /// used as given when `kernel_spread` is 0.
     pub kernel: RobustKernel,
+    /// When positive, the kernel's scale in each iteration is this multiple of the RMS distance
+    /// of that iteration's pairs instead (`slam_icp::RegistrationSettings::kernel_spread`): the
+    /// kernel then follows the noise of the scene (stereo depths at 2 m or at 15 m) rather than
+    /// its voxel. `0`: `kernel`'s own scale.
+    pub kernel_spread: f64,
     /// Weight of the photometric term of the frame-to-map registration (GICP and point-to-plane;
     /// see `slam_icp::photometric`): the intensity of the frame's points against the local map's
     /// intensity gradients along its surfaces, which holds the motion along textured walls and
@@ -102,6 +108,7 @@ impl Default for OdometrySettings {
             disparity_sigma_px: 0.0,
             method: Method::Gicp,
             kernel: RobustKernel::Huber(0.5),
+            kernel_spread: 0.6,
             photometric_weight: 100.0,
             photometric_huber: 0.75,
             max_iterations: 30,
@@ -131,6 +138,8 @@ pub struct RecordedSettings {
     pub method: &'static str,
     /// Robust kernel scale in registration voxels (`0`: plain least squares).
     pub kernel_voxels: f64,
+    /// [`OdometrySettings::kernel_spread`] (`0`: the scale is `kernel_voxels`).
+    pub kernel_spread: f64,
     /// [`OdometrySettings::photometric_weight`].
     pub photometric: f64,
     /// [`OdometrySettings::photometric_huber`].
@@ -155,6 +164,7 @@ impl OdometrySettings {
         RecordedSettings {
             method: self.method.name(),
             kernel_voxels: self.kernel.scale().unwrap_or(0.0),
+            kernel_spread: self.kernel_spread,
             photometric: self.photometric_weight,
             photometric_huber: self.photometric_huber,
             disparity_offset_px: self.disparity_offset_px,
