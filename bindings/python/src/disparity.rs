@@ -8,6 +8,19 @@ use slam_disparity::{DisparityImage, GrayView, Matcher, MatcherParams, Prefilter
 use crate::arrays::{ImageArg, flat_to_array2, float_image, image_arg};
 use crate::error::{PyResultExt, invalid};
 
+/// The matcher's subpixel fit by name ('equiangular', 'intensity', 'parabola' or 'none').
+pub(crate) fn parse_subpixel(name: &str) -> PyResult<Subpixel> {
+    match name.to_ascii_lowercase().as_str() {
+        "equiangular" => Ok(Subpixel::Equiangular),
+        "intensity" => Ok(Subpixel::Intensity),
+        "parabola" => Ok(Subpixel::Parabola),
+        "none" => Ok(Subpixel::None),
+        other => Err(invalid(format!(
+            "subpixel: unknown '{other}', expected 'equiangular', 'intensity', 'parabola' or 'none'"
+        ))),
+    }
+}
+
 /// Builds `MatcherParams` from the Python keyword arguments (same names as the Rust fields).
 #[allow(clippy::too_many_arguments)]
 fn params_from_args(
@@ -33,17 +46,7 @@ fn params_from_args(
             return Err(invalid(format!("prefilter: unknown '{other}', expected 'xsobel', 'normalized' or 'none'")));
         }
     };
-    let subpixel = match subpixel.to_ascii_lowercase().as_str() {
-        "equiangular" => Subpixel::Equiangular,
-        "intensity" => Subpixel::Intensity,
-        "parabola" => Subpixel::Parabola,
-        "none" => Subpixel::None,
-        other => {
-            return Err(invalid(format!(
-                "subpixel: unknown '{other}', expected 'equiangular', 'intensity', 'parabola' or 'none'"
-            )));
-        }
-    };
+    let subpixel = parse_subpixel(subpixel)?;
     let params = MatcherParams {
         window_size,
         min_disparity,

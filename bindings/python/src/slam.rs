@@ -9,7 +9,7 @@ use numpy::{PyArray1, PyArray2, PyArray3};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use slam_camera::{Pose, StereoFrame, StereoRig, StereoSource, Trajectory, TrajectoryFormat};
-use slam_disparity::DisparityImage;
+use slam_disparity::{DisparityImage, Subpixel};
 use slam_icp::RobustKernel;
 use slam_map::odometry::{FrameReport, MotionPrior, OdometrySettings, StereoOdometry};
 use slam_map::voxel_map::ExportFilter;
@@ -20,6 +20,7 @@ use crate::arrays::{
 };
 use crate::cloud::PyPointCloud;
 use crate::datasets::{PyStereoRig, PyStereoSequence};
+use crate::disparity::parse_subpixel;
 use crate::error::{Kind, PyResultExt, invalid, new_err};
 use crate::metrics::json_to_py;
 use crate::registration::parse_method;
@@ -33,7 +34,7 @@ fn auto_num_disparities(rig: &StereoRig) -> u32 {
 
 /// The `slam-rs run` flags `Slam` and `run` take as keywords (`--huber`, `--huber-spread`,
 /// `--disparity-offset`, `--depth-taper`, `--keyframe-overlap`, `--photometric`,
-/// `--photometric-huber`).
+/// `--photometric-huber`, `--subpixel`).
 #[derive(Debug, Clone, Copy)]
 struct RunFlags {
     /// Huber kernel scale in registration voxels; 0: plain least squares.
@@ -50,6 +51,8 @@ struct RunFlags {
     photometric: f64,
     /// Huber threshold of the photometric term, a multiple of the residuals' spread; 0: none.
     photometric_huber: f64,
+    /// The matcher's subpixel fit.
+    subpixel: Subpixel,
 }
 
 impl RunFlags {
@@ -69,6 +72,7 @@ impl RunFlags {
         s.keyframe_min_overlap = self.keyframe_overlap;
         s.photometric_weight = self.photometric;
         s.photometric_huber = self.photometric_huber;
+        s.matcher.subpixel = self.subpixel;
         Ok(())
     }
 }
@@ -139,12 +143,13 @@ impl PySlam {
     /// `fx * baseline / 3 m` rounded up to 16 within 64..128. `huber` (voxels, 0: none),
     /// `huber_spread` (a multiple of the pairs' RMS distance, 0: `huber`'s fixed scale),
     /// `disparity_offset` (pixels), `depth_taper` (0: a hard depth cut), `keyframe_overlap`
-    /// (0: keyframes by motion only), `photometric` (0: geometry only) and `photometric_huber`
-    /// are the `slam-rs run` flags of the same names.
+    /// (0: keyframes by motion only), `photometric` (0: geometry only), `photometric_huber` and
+    /// `subpixel` ('intensity', 'equiangular', 'parabola' or 'none') are the `slam-rs run` flags
+    /// of the same names.
     #[new]
     #[pyo3(signature = (rig, *, method="gicp", voxel=None, max_depth=None, num_disparities=None, loop_closure=true,
         max_iterations=30, local_map_keyframes=5, min_fitness=0.3, huber=0.5, huber_spread=0.6, disparity_offset=0.0, depth_taper=0.0,
-        keyframe_overlap=0.0, photometric=100.0, photometric_huber=0.75))]
+        keyframe_overlap=0.0, photometric=100.0, photometric_huber=0.75, subpixel="intensity"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         rig: PyRef<'_, PyStereoRig>,
@@ -163,6 +168,7 @@ impl PySlam {
         keyframe_overlap: f64,
         photometric: f64,
         photometric_huber: f64,
+        subpixel: &str,
     ) -> PyResult<Self> {
         let rig = rig.inner;
         let s = settings(
@@ -183,6 +189,7 @@ impl PySlam {
                 keyframe_overlap,
                 photometric,
                 photometric_huber,
+                subpixel: parse_subpixel(subpixel)?,
             },
         )?;
         Ok(Self { inner: StereoOdometry::new(rig, s).py()?, next_index: 0 })
@@ -406,7 +413,7 @@ fn open_input(input: &Bound<'_, PyAny>) -> PyResult<Box<dyn StereoSource>> {
 #[pyo3(signature = (input, out=None, *, method="gicp", voxel=None, max_depth=None, num_disparities=None,
     loop_closure=true, max_frames=None, huber=0.5, huber_spread=0.6, disparity_offset=0.0, depth_taper=0.0,
     keyframe_overlap=0.0,
-    photometric=100.0, photometric_huber=0.75, odometry=None, disparity_dir=None))]
+    photometric=100.0, photometric_huber=0.75, subpixel="intensity", odometry=None, disparity_dir=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn run<'py>(
     py: Python<'py>,
@@ -425,6 +432,7 @@ pub fn run<'py>(
     keyframe_overlap: f64,
     photometric: f64,
     photometric_huber: f64,
+    subpixel: &str,
     odometry: Option<PathBuf>,
     disparity_dir: Option<PathBuf>,
 ) -> PyResult<Bound<'py, PyDict>> {
@@ -450,6 +458,7 @@ pub fn run<'py>(
             keyframe_overlap,
             photometric,
             photometric_huber,
+            subpixel: parse_subpixel(subpixel)?,
         },
     )?;
     let num_disparities = s.matcher.num_disparities;

@@ -154,6 +154,22 @@ def test_huber_spread_keyword(lateral):
         slam_rs.Slam(lateral.rig, huber_spread=-1.0)
 
 
+def test_subpixel_keyword(lateral):
+    # The odometry's matcher places disparities by the intensity refit by default (as
+    # `slam-rs run`); the prefiltered equiangular fit gives other depths and another path.
+    default = slam_rs.run(lateral, loop_closure=False)
+    equiangular = slam_rs.run(lateral, loop_closure=False, subpixel="equiangular")
+    assert default["settings"]["subpixel"] == "intensity"
+    assert equiangular["settings"]["subpixel"] == "equiangular"
+    assert equiangular["metrics"]["ate"]["translation_m"]["rmse"] < 0.05
+    assert np.abs(default["trajectory"][-1] - equiangular["trajectory"][-1]).max() > 1e-6
+    slam = slam_rs.Slam(lateral.rig, subpixel="parabola")
+    f = next(iter(lateral))
+    assert slam.process(f.left, f.right)["index"] == 0
+    with pytest.raises(slam_rs.InvalidInputError, match="subpixel"):
+        slam_rs.run(lateral, subpixel="cubic")
+
+
 def test_run_writes_outputs_and_evaluates(lateral, tmp_path):
     result = slam_rs.run(lateral, out=tmp_path, loop_closure=False)
     assert result["frames"] == 8 and result["trajectory"].shape == (8, 4, 4)

@@ -387,6 +387,7 @@ class Slam:
         keyframe_overlap: float = 0.0,
         photometric: float = 100.0,
         photometric_huber: float = 0.75,
+        subpixel: str = "intensity",
     ) -> None: ...
     def process(self, left: _Image, right: _Image, timestamp: Optional[float] = None,
                 prior: Optional[npt.ArrayLike] = None,
@@ -429,6 +430,7 @@ def run(
     keyframe_overlap: float = 0.0,
     photometric: float = 100.0,
     photometric_huber: float = 0.75,
+    subpixel: str = "intensity",
     odometry: Optional[_Path] = None,
     disparity_dir: Optional[_Path] = None,
 ) -> dict:
