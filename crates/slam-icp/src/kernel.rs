@@ -48,8 +48,8 @@ impl RobustKernel {
     }
 
     /// This kernel's shape at scale `multiple` times the RMS of residual norms whose squares
-    /// sum to `sum_sq` over `count` residuals; itself for `multiple <= 0`, no residuals or
-    /// [`RobustKernel::None`].
+    /// sum to `sum_sq` over `count` residuals; itself for `multiple <= 0`, no residuals, a zero
+    /// spread or [`RobustKernel::None`].
     pub fn at_spread(self, multiple: f64, sum_sq: f64, count: usize) -> Self {
         if !(multiple > 0.0 && count > 0 && sum_sq > 0.0) {
             return self;
