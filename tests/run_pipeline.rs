@@ -46,6 +46,7 @@ fn check_outputs(dir: &Path, frames: usize) {
     assert_eq!(report["settings"]["photometric"], 100.0);
     assert_eq!(report["settings"]["kernel_voxels"], 0.5);
     assert_eq!(report["settings"]["kernel_spread"], 0.6);
+    assert_eq!(report["settings"]["prediction_weight"], 0.0);
     assert_eq!(report["settings"]["subpixel"], "intensity");
 }
 

@@ -33,14 +33,16 @@ fn auto_num_disparities(rig: &StereoRig) -> u32 {
 }
 
 /// The `slam-rs run` flags `Slam` and `run` take as keywords (`--huber`, `--huber-spread`,
-/// `--disparity-offset`, `--depth-taper`, `--keyframe-overlap`, `--photometric`,
-/// `--photometric-huber`, `--subpixel`).
+/// `--prediction-weight`, `--disparity-offset`, `--depth-taper`, `--keyframe-overlap`,
+/// `--photometric`, `--photometric-huber`, `--subpixel`).
 #[derive(Debug, Clone, Copy)]
 struct RunFlags {
     /// Huber kernel scale in registration voxels; 0: plain least squares.
     huber: f64,
     /// Huber threshold as a multiple of each iteration's RMS pair distance; 0: `huber`'s scale.
     huber_spread: f64,
+    /// Weight of the predicted pose in each registration; 0: it only starts the search.
+    prediction_weight: f64,
     /// Added to every disparity before back-projection, pixels.
     disparity_offset: f64,
     /// Soft depth limit band, a fraction of the depth limit; 0: a hard cut.
@@ -67,6 +69,7 @@ impl RunFlags {
         }
         s.kernel = if self.huber > 0.0 { RobustKernel::Huber(self.huber) } else { RobustKernel::None };
         s.kernel_spread = self.huber_spread;
+        s.prediction_weight = self.prediction_weight;
         s.disparity_offset_px = self.disparity_offset;
         s.depth_taper = self.depth_taper;
         s.keyframe_min_overlap = self.keyframe_overlap;
@@ -142,13 +145,15 @@ impl PySlam {
     /// frame's median depth / 60; `max_depth` to `fx * baseline / 3`; `num_disparities` to
     /// `fx * baseline / 3 m` rounded up to 16 within 64..128. `huber` (voxels, 0: none),
     /// `huber_spread` (a multiple of the pairs' RMS distance, 0: `huber`'s fixed scale),
+    /// `prediction_weight` (the predicted pose's weight in each registration, 0: off),
     /// `disparity_offset` (pixels), `depth_taper` (0: a hard depth cut), `keyframe_overlap`
     /// (0: keyframes by motion only), `photometric` (0: geometry only), `photometric_huber` and
     /// `subpixel` ('intensity', 'equiangular', 'parabola' or 'none') are the `slam-rs run` flags
     /// of the same names.
     #[new]
     #[pyo3(signature = (rig, *, method="gicp", voxel=None, max_depth=None, num_disparities=None, loop_closure=true,
-        max_iterations=30, local_map_keyframes=5, min_fitness=0.3, huber=0.5, huber_spread=0.6, disparity_offset=0.0, depth_taper=0.0,
+        max_iterations=30, local_map_keyframes=5, min_fitness=0.3, huber=0.5, huber_spread=0.6, prediction_weight=0.0,
+        disparity_offset=0.0, depth_taper=0.0,
         keyframe_overlap=0.0, photometric=100.0, photometric_huber=0.75, subpixel="intensity"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -163,6 +168,7 @@ impl PySlam {
         min_fitness: f64,
         huber: f64,
         huber_spread: f64,
+        prediction_weight: f64,
         disparity_offset: f64,
         depth_taper: f32,
         keyframe_overlap: f64,
@@ -184,6 +190,7 @@ impl PySlam {
             RunFlags {
                 huber,
                 huber_spread,
+                prediction_weight,
                 disparity_offset,
                 depth_taper,
                 keyframe_overlap,
@@ -411,7 +418,8 @@ fn open_input(input: &Bound<'_, PyAny>) -> PyResult<Box<dyn StereoSource>> {
 /// instead of matching (as `slam-rs run --disparity-dir`; frames without one are skipped).
 #[pyfunction]
 #[pyo3(signature = (input, out=None, *, method="gicp", voxel=None, max_depth=None, num_disparities=None,
-    loop_closure=true, max_frames=None, huber=0.5, huber_spread=0.6, disparity_offset=0.0, depth_taper=0.0,
+    loop_closure=true, max_frames=None, huber=0.5, huber_spread=0.6, prediction_weight=0.0,
+        disparity_offset=0.0, depth_taper=0.0,
     keyframe_overlap=0.0,
     photometric=100.0, photometric_huber=0.75, subpixel="intensity", odometry=None, disparity_dir=None))]
 #[allow(clippy::too_many_arguments)]
@@ -427,6 +435,7 @@ pub fn run<'py>(
     max_frames: Option<usize>,
     huber: f64,
     huber_spread: f64,
+    prediction_weight: f64,
     disparity_offset: f64,
     depth_taper: f32,
     keyframe_overlap: f64,
@@ -453,6 +462,7 @@ pub fn run<'py>(
         RunFlags {
             huber,
             huber_spread,
+            prediction_weight,
             disparity_offset,
             depth_taper,
             keyframe_overlap,

@@ -154,6 +154,17 @@ def test_huber_spread_keyword(lateral):
         slam_rs.Slam(lateral.rig, huber_spread=-1.0)
 
 
+def test_prediction_weight_keyword(lateral):
+    # Off by default; weighed in, the same frames end elsewhere (both near the truth).
+    off = slam_rs.run(lateral, loop_closure=False)
+    on = slam_rs.run(lateral, loop_closure=False, prediction_weight=0.07)
+    assert off["settings"]["prediction_weight"] == 0.0 and on["settings"]["prediction_weight"] == 0.07
+    assert on["metrics"]["ate"]["translation_m"]["rmse"] < 0.05
+    assert np.abs(on["trajectory"][-1] - off["trajectory"][-1]).max() > 1e-6
+    with pytest.raises(slam_rs.InvalidInputError, match="prediction_weight"):
+        slam_rs.run(lateral, prediction_weight=float("nan"))
+
+
 def test_subpixel_keyword(lateral):
     # The odometry's matcher places disparities by the intensity refit by default (as
     # `slam-rs run`); the prefiltered equiangular fit gives other depths and another path.

@@ -17,6 +17,7 @@ pub mod linearise;
 pub mod neighbourhoods;
 pub mod photometric;
 pub mod prepare;
+pub mod prior;
 pub mod register;
 pub mod settings;
 pub mod svd;

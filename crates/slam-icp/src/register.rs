@@ -9,6 +9,7 @@ use crate::linearise::{Normal, combined_information};
 use crate::neighbourhoods::distance_sq;
 use crate::photometric::{PhotometricInputs, iteration_kernel};
 use crate::prepare::{Level, PreparedCloud};
+use crate::prior::add_pose_prior;
 use crate::settings::{Method, PrepareSettings, RegistrationSettings};
 use crate::svd::PairMoments;
 use nalgebra::{Isometry3, Matrix3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
@@ -139,6 +140,7 @@ fn validate(settings: &RegistrationSettings) -> Result<()> {
         ("photometric_weight", settings.photometric_weight),
         ("photometric_huber", settings.photometric_huber),
         ("kernel_spread", settings.kernel_spread),
+        ("prior_weight", settings.prior_weight),
     ] {
         if !(v.is_finite() && v >= 0.0) {
             return bad(format!("{name} = {v} must be finite and >= 0"));
@@ -269,6 +271,7 @@ fn iterate(
     s: &RegistrationSettings,
     ws: &mut Workspace,
     t: &Isometry3<f64>,
+    initial_guess: &Isometry3<f64>,
     max_corr_m: f64,
     approx: bool,
 ) -> IterationOutcome {
@@ -461,12 +464,14 @@ fn iterate(
             None => (*t, info.symmetric_h(), false),
         },
         _ => {
-            let h = total.symmetric_h();
+            let mut h = total.symmetric_h();
             let info_h = h;
+            let mut b = total.b;
+            add_pose_prior(&mut h, &mut b, t, initial_guess, s.prior_weight);
             if total.inliers < 3 {
                 (*t, info_h, false)
             } else {
-                match solve_step(&h, &total.b) {
+                match solve_step(&h, &b) {
                     Some(d) if d.iter().all(|v| v.is_finite()) => (apply_update(t, &d), info_h, true),
                     _ => (*t, info_h, false),
                 }
@@ -551,7 +556,7 @@ pub fn register_with_workspace(
         let mut last_jump: Option<Isometry3<f64>> = None;
         for it in 0..settings.max_iterations {
             let approx = settings.approximate_nn && it >= 2;
-            let out = iterate(&inputs, settings, workspace, &t, max_corr, approx);
+            let out = iterate(&inputs, settings, workspace, &t, initial_guess, max_corr, approx);
             iterations += 1;
             if let (Some(acc), Some(plain)) = (accel.as_mut(), plain_step.take())
                 && out.energy > accepted_energy

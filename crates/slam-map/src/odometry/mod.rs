@@ -389,6 +389,7 @@ impl StereoOdometry {
             ("photometric_weight", settings.photometric_weight),
             ("photometric_huber", settings.photometric_huber),
             ("kernel_spread", settings.kernel_spread),
+            ("prediction_weight", settings.prediction_weight),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(Error::InvalidSetting { name, message: format!("{v} must be finite and >= 0") });
@@ -896,7 +897,9 @@ impl StereoOdometry {
         let (pose, fitness, rmse_m, iterations, registration) = match &self.target {
             None => (Isometry3::identity(), 1.0, 0.0, 0, None),
             Some(target) => {
-                let settings = self.registration_settings(voxel_m);
+                // The prediction also weighs in once it rests on a measured motion.
+                let prior_weight = if coarse_start { 0.0 } else { self.settings.prediction_weight };
+                let settings = RegistrationSettings { prior_weight, ..self.registration_settings(voxel_m) };
                 let start = match (coarse_start, &self.coarse_target) {
                     (true, Some(coarse_target)) => {
                         let plain =
@@ -1535,6 +1538,32 @@ mod tests {
             );
             assert!(rms < 0.0014, "{preset:?}: RMS {:.2} mm with exact disparities", rms * 1e3);
         }
+    }
+
+    #[test]
+    fn a_weighed_prediction_steadies_the_frames_of_a_steady_motion() {
+        // The frontal room at 320x240 moves at constant velocity; each frame's pose scatters
+        // around it, mostly by a sideways step traded against a yaw about the far wall. With
+        // the prediction weighed in, the frame-to-frame motion errs less.
+        let config = SimConfig { width: 320, height: 240, seed: 42, frames: Some(24), ..SimConfig::default() };
+        let seq = Preset::Frontal.sequence(&config).unwrap();
+        let frames: Vec<_> = (0..24).map(|i| seq.frame(i).unwrap().into_stereo_frame().unwrap()).collect();
+        let step_error = |prediction_weight: f64| {
+            let settings = OdometrySettings { loop_closure: false, prediction_weight, ..OdometrySettings::default() };
+            let mut odo = StereoOdometry::new(*seq.rig(), settings).unwrap();
+            let poses: Vec<_> = frames.iter().map(|f| odo.process(f).unwrap().T_world_camera).collect();
+            let sum_sq: f64 = (1..poses.len())
+                .map(|i| {
+                    let truth = seq.poses()[i - 1].inverse() * seq.poses()[i];
+                    let step = poses[i - 1].inverse() * poses[i];
+                    (truth.inverse() * step).translation.vector.norm_squared()
+                })
+                .sum();
+            (sum_sq / (poses.len() - 1) as f64).sqrt()
+        };
+        let (free, weighed) = (step_error(0.0), step_error(0.07));
+        eprintln!("RMS frame-to-frame error: {:.2} mm free, {:.2} mm weighed", free * 1e3, weighed * 1e3);
+        assert!(weighed < 0.8 * free, "{:.2} mm weighed against {:.2} mm", weighed * 1e3, free * 1e3);
     }
 
     #[test]
