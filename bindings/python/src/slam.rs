@@ -153,8 +153,8 @@ impl PySlam {
     #[new]
     #[pyo3(signature = (rig, *, method="gicp", voxel=None, max_depth=None, num_disparities=None, loop_closure=true,
         max_iterations=30, local_map_keyframes=5, min_fitness=0.3, huber=0.5, huber_spread=0.6, prediction_weight=0.0,
-        disparity_offset=0.0, depth_taper=0.0,
-        keyframe_overlap=0.0, photometric=100.0, photometric_huber=0.75, subpixel="intensity"))]
+        disparity_offset=0.0, depth_taper=0.0, keyframe_overlap=0.0, photometric=100.0, photometric_huber=0.75,
+        subpixel="intensity"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         rig: PyRef<'_, PyStereoRig>,
@@ -418,10 +418,9 @@ fn open_input(input: &Bound<'_, PyAny>) -> PyResult<Box<dyn StereoSource>> {
 /// instead of matching (as `slam-rs run --disparity-dir`; frames without one are skipped).
 #[pyfunction]
 #[pyo3(signature = (input, out=None, *, method="gicp", voxel=None, max_depth=None, num_disparities=None,
-    loop_closure=true, max_frames=None, huber=0.5, huber_spread=0.6, prediction_weight=0.0,
-        disparity_offset=0.0, depth_taper=0.0,
-    keyframe_overlap=0.0,
-    photometric=100.0, photometric_huber=0.75, subpixel="intensity", odometry=None, disparity_dir=None))]
+    loop_closure=true, max_frames=None, huber=0.5, huber_spread=0.6, prediction_weight=0.0, disparity_offset=0.0,
+    depth_taper=0.0, keyframe_overlap=0.0, photometric=100.0, photometric_huber=0.75, subpixel="intensity",
+    odometry=None, disparity_dir=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn run<'py>(
     py: Python<'py>,

@@ -13,6 +13,8 @@
 use rayon::prelude::*;
 
 use crate::input::GrayView;
+use crate::matcher::subpixel_offset;
+use crate::params::Subpixel;
 
 /// Shifts evaluated around each integer winner (the winner may move by one, and its fit needs
 /// the neighbours on both sides).
@@ -72,10 +74,7 @@ fn refit_pixel(left: &GrayView<'_>, right: &GrayView<'_>, radius: usize, x: usiz
         3 => windows.sums::<4, 1>(&mut costs)?,
         _ => {}
     }
-    let (c_plus, c0, c_minus) = (costs[best - 1], costs[best], costs[best + 1]);
-    let (cp, cm, c) = (c_plus as f32, c_minus as f32, c0 as f32);
-    let den = (cm - c).max(cp - c);
-    let offset = if den > 0.0 { ((cm - cp) / (2.0 * den)).clamp(-0.5, 0.5) } else { 0.0 };
+    let offset = subpixel_offset(Subpixel::Equiangular, costs[best - 1], costs[best + 1], costs[best]);
     // (Signed: near zero disparity the least cost may lie at -1.)
     let refitted = (centre as f32 + half_span as f32 - best as f32) + offset;
     ((refitted - d).abs() <= 1.0).then_some(refitted)

@@ -7,7 +7,7 @@
 //! pairs leave loose (a corridor's axis, a rotation about a far wall), where the data's own
 //! information is far below its mean.
 
-use nalgebra::{Isometry3, Matrix3, Matrix6, Vector6};
+use nalgebra::{Isometry3, Matrix6, Vector6};
 
 /// Adds the prior to the normal equations `h`, `b` of the left-perturbed pose `pose`
 /// (`sum J^T W J`, `sum J^T W r`; see [`crate::linearise`]): the residual is the rotation
@@ -28,7 +28,7 @@ pub fn add_pose_prior(
     // coordinates (w, d) with d the origin's displacement, v = d + c x w, i.e. the update is
     // `a * (w, d)` with a = [[I, 0], [[c]x, I]], and the prior's Jacobian is a^-1.
     let c = pose.translation.vector;
-    let cx = Matrix3::new(0.0, -c.z, c.y, c.z, 0.0, -c.x, -c.y, c.x, 0.0);
+    let cx = c.cross_matrix();
     let mut a = Matrix6::<f64>::identity();
     a.fixed_view_mut::<3, 3>(3, 0).copy_from(&cx);
     let centred = a.transpose() * *h * a;
