@@ -46,7 +46,8 @@ fn check_outputs(dir: &Path, frames: usize) {
     assert_eq!(report["settings"]["photometric"], 100.0);
     assert_eq!(report["settings"]["kernel_voxels"], 0.5);
     assert_eq!(report["settings"]["kernel_spread"], 0.6);
-    assert_eq!(report["settings"]["prediction_weight"], 0.0);
+    assert_eq!(report["settings"]["prediction_translation_weight"], 0.1);
+    assert_eq!(report["settings"]["prediction_rotation_weight"], 0.0);
     assert_eq!(report["settings"]["subpixel"], "intensity");
 }
 
@@ -69,12 +70,23 @@ fn lateral_preset_drifts_little_and_writes_valid_outputs() {
 fn a_soft_depth_limit_keeps_a_wall_at_the_limit_from_stalling_the_motion() {
     // The frontal preset ends facing its back wall at about 4 m, the default depth limit: a hard
     // cut keeps the wall's points whose noise brings them nearer, a camera-attached surface
-    // that holds the last frames back (measured: 69 mm final error, 5-8 mm steps instead of
-    // 25). The soft limit thins them out over a band instead (measured: 5.5 mm). Geometry only:
+    // that holds the last frames back (measured: 44 mm final error). The soft limit thins them
+    // out over a band instead (measured: 8.1 mm). Geometry only:
     // the photometric term holds the motion along the side walls and floor and hides most of
-    // the stall (14.4 mm hard, 7.0 mm soft).
+    // the stall (14.4 mm hard, 7.0 mm soft), and so does the weighed prediction (default, still
+    // geometry only: 13.6 mm hard, 7.2 mm soft), which is off here to show the cut alone.
     let dir = tempfile::tempdir().unwrap();
-    let common = ["run", "sim:frontal", "--json", "--no-loop-closure", "--photometric", "0", "--out"];
+    let common = [
+        "run",
+        "sim:frontal",
+        "--json",
+        "--no-loop-closure",
+        "--photometric",
+        "0",
+        "--prediction-translation-weight",
+        "0",
+        "--out",
+    ];
     let run_with = |taper: &str| {
         let out = dir.path().join(taper);
         let mut args: Vec<&str> = common.to_vec();

@@ -49,11 +49,15 @@ pub struct RunArgs {
     /// pair distance, so that it follows the scene's noise (0: the fixed --huber scale).
     #[arg(long, default_value_t = OdometrySettings::default().kernel_spread)]
     pub huber_spread: f64,
-    /// Weight of the predicted pose (constant velocity, or --odometry) in each frame's
-    /// registration, a fraction of the pairs' mean information per axis: holds the directions
-    /// the scene leaves loose to the motion model (0: the prediction only starts the search).
-    #[arg(long, default_value_t = OdometrySettings::default().prediction_weight)]
-    pub prediction_weight: f64,
+    /// Weight of the predicted camera position (constant velocity, or --odometry) in each
+    /// frame's registration, a fraction of the pairs' mean translation information per axis:
+    /// holds the directions the scene leaves loose to the motion model (0: the prediction only
+    /// starts the search).
+    #[arg(long, default_value_t = OdometrySettings::default().prediction_translation_weight)]
+    pub prediction_translation_weight: f64,
+    /// The same for the predicted orientation (0: turns are left to the scene).
+    #[arg(long, default_value_t = OdometrySettings::default().prediction_rotation_weight)]
+    pub prediction_rotation_weight: f64,
     /// Weight of the photometric term of GICP and point-to-plane: the frame's intensities are
     /// matched against the local map's intensity gradients along its surfaces, which holds the
     /// motion along textured walls and floors (0: geometry only).
@@ -151,7 +155,8 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         disparity_offset_px: args.disparity_offset,
         kernel: if args.huber > 0.0 { slam_icp::RobustKernel::Huber(args.huber) } else { slam_icp::RobustKernel::None },
         kernel_spread: args.huber_spread,
-        prediction_weight: args.prediction_weight,
+        prediction_translation_weight: args.prediction_translation_weight,
+        prediction_rotation_weight: args.prediction_rotation_weight,
         loop_closure: !args.no_loop_closure,
         depth_taper: args.depth_taper,
         photometric_weight: args.photometric,

@@ -33,7 +33,7 @@ fn auto_num_disparities(rig: &StereoRig) -> u32 {
 }
 
 /// The `slam-rs run` flags `Slam` and `run` take as keywords (`--huber`, `--huber-spread`,
-/// `--prediction-weight`, `--disparity-offset`, `--depth-taper`, `--keyframe-overlap`,
+/// `--prediction-translation-weight`, `--prediction-rotation-weight`, `--disparity-offset`, `--depth-taper`, `--keyframe-overlap`,
 /// `--photometric`, `--photometric-huber`, `--subpixel`).
 #[derive(Debug, Clone, Copy)]
 struct RunFlags {
@@ -41,8 +41,10 @@ struct RunFlags {
     huber: f64,
     /// Huber threshold as a multiple of each iteration's RMS pair distance; 0: `huber`'s scale.
     huber_spread: f64,
-    /// Weight of the predicted pose in each registration; 0: it only starts the search.
-    prediction_weight: f64,
+    /// Weight of the predicted camera position in each registration; 0: it only starts the search.
+    prediction_translation_weight: f64,
+    /// Weight of the predicted orientation in each registration; 0: turns are left to the scene.
+    prediction_rotation_weight: f64,
     /// Added to every disparity before back-projection, pixels.
     disparity_offset: f64,
     /// Soft depth limit band, a fraction of the depth limit; 0: a hard cut.
@@ -69,7 +71,8 @@ impl RunFlags {
         }
         s.kernel = if self.huber > 0.0 { RobustKernel::Huber(self.huber) } else { RobustKernel::None };
         s.kernel_spread = self.huber_spread;
-        s.prediction_weight = self.prediction_weight;
+        s.prediction_translation_weight = self.prediction_translation_weight;
+        s.prediction_rotation_weight = self.prediction_rotation_weight;
         s.disparity_offset_px = self.disparity_offset;
         s.depth_taper = self.depth_taper;
         s.keyframe_min_overlap = self.keyframe_overlap;
@@ -145,16 +148,17 @@ impl PySlam {
     /// frame's median depth / 60; `max_depth` to `fx * baseline / 3`; `num_disparities` to
     /// `fx * baseline / 3 m` rounded up to 16 within 64..128. `huber` (voxels, 0: none),
     /// `huber_spread` (a multiple of the pairs' RMS distance, 0: `huber`'s fixed scale),
-    /// `prediction_weight` (the predicted pose's weight in each registration, 0: off),
+    /// `prediction_translation_weight` and `prediction_rotation_weight` (the predicted position's
+    /// and orientation's weights in each registration, 0: off),
     /// `disparity_offset` (pixels), `depth_taper` (0: a hard depth cut), `keyframe_overlap`
     /// (0: keyframes by motion only), `photometric` (0: geometry only), `photometric_huber` and
     /// `subpixel` ('intensity', 'equiangular', 'parabola' or 'none') are the `slam-rs run` flags
     /// of the same names.
     #[new]
     #[pyo3(signature = (rig, *, method="gicp", voxel=None, max_depth=None, num_disparities=None, loop_closure=true,
-        max_iterations=30, local_map_keyframes=5, min_fitness=0.3, huber=0.5, huber_spread=0.6, prediction_weight=0.0,
-        disparity_offset=0.0, depth_taper=0.0, keyframe_overlap=0.0, photometric=100.0, photometric_huber=0.75,
-        subpixel="intensity"))]
+        max_iterations=30, local_map_keyframes=5, min_fitness=0.3, huber=0.5, huber_spread=0.6,
+        prediction_translation_weight=0.1, prediction_rotation_weight=0.0, disparity_offset=0.0, depth_taper=0.0,
+        keyframe_overlap=0.0, photometric=100.0, photometric_huber=0.75, subpixel="intensity"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         rig: PyRef<'_, PyStereoRig>,
@@ -168,7 +172,8 @@ impl PySlam {
         min_fitness: f64,
         huber: f64,
         huber_spread: f64,
-        prediction_weight: f64,
+        prediction_translation_weight: f64,
+        prediction_rotation_weight: f64,
         disparity_offset: f64,
         depth_taper: f32,
         keyframe_overlap: f64,
@@ -190,7 +195,8 @@ impl PySlam {
             RunFlags {
                 huber,
                 huber_spread,
-                prediction_weight,
+                prediction_translation_weight,
+                prediction_rotation_weight,
                 disparity_offset,
                 depth_taper,
                 keyframe_overlap,
@@ -418,8 +424,9 @@ fn open_input(input: &Bound<'_, PyAny>) -> PyResult<Box<dyn StereoSource>> {
 /// instead of matching (as `slam-rs run --disparity-dir`; frames without one are skipped).
 #[pyfunction]
 #[pyo3(signature = (input, out=None, *, method="gicp", voxel=None, max_depth=None, num_disparities=None,
-    loop_closure=true, max_frames=None, huber=0.5, huber_spread=0.6, prediction_weight=0.0, disparity_offset=0.0,
-    depth_taper=0.0, keyframe_overlap=0.0, photometric=100.0, photometric_huber=0.75, subpixel="intensity",
+    loop_closure=true, max_frames=None, huber=0.5, huber_spread=0.6, prediction_translation_weight=0.1,
+    prediction_rotation_weight=0.0, disparity_offset=0.0, depth_taper=0.0, keyframe_overlap=0.0, photometric=100.0,
+    photometric_huber=0.75, subpixel="intensity",
     odometry=None, disparity_dir=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn run<'py>(
@@ -434,7 +441,8 @@ pub fn run<'py>(
     max_frames: Option<usize>,
     huber: f64,
     huber_spread: f64,
-    prediction_weight: f64,
+    prediction_translation_weight: f64,
+    prediction_rotation_weight: f64,
     disparity_offset: f64,
     depth_taper: f32,
     keyframe_overlap: f64,
@@ -461,7 +469,8 @@ pub fn run<'py>(
         RunFlags {
             huber,
             huber_spread,
-            prediction_weight,
+            prediction_translation_weight,
+            prediction_rotation_weight,
             disparity_offset,
             depth_taper,
             keyframe_overlap,

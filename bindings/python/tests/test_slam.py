@@ -154,15 +154,23 @@ def test_huber_spread_keyword(lateral):
         slam_rs.Slam(lateral.rig, huber_spread=-1.0)
 
 
-def test_prediction_weight_keyword(lateral):
-    # Off by default; weighed in, the same frames end elsewhere (both near the truth).
-    off = slam_rs.run(lateral, loop_closure=False)
-    on = slam_rs.run(lateral, loop_closure=False, prediction_weight=0.07)
-    assert off["settings"]["prediction_weight"] == 0.0 and on["settings"]["prediction_weight"] == 0.07
-    assert on["metrics"]["ate"]["translation_m"]["rmse"] < 0.05
-    assert np.abs(on["trajectory"][-1] - off["trajectory"][-1]).max() > 1e-6
-    with pytest.raises(slam_rs.InvalidInputError, match="prediction_weight"):
-        slam_rs.run(lateral, prediction_weight=float("nan"))
+def test_prediction_weight_keywords(lateral):
+    # The position weighed in by default, the orientation not; each changes where the same
+    # frames end (all near the truth).
+    default = slam_rs.run(lateral, loop_closure=False)
+    off = slam_rs.run(lateral, loop_closure=False, prediction_translation_weight=0.0)
+    turns = slam_rs.run(lateral, loop_closure=False, prediction_rotation_weight=0.07)
+    recorded = default["settings"]
+    assert recorded["prediction_translation_weight"] == 0.1 and recorded["prediction_rotation_weight"] == 0.0
+    assert off["settings"]["prediction_translation_weight"] == 0.0
+    assert turns["settings"]["prediction_rotation_weight"] == 0.07
+    for result in (default, off, turns):
+        assert result["metrics"]["ate"]["translation_m"]["rmse"] < 0.05
+    assert np.abs(default["trajectory"][-1] - off["trajectory"][-1]).max() > 1e-6
+    assert np.abs(default["trajectory"][-1] - turns["trajectory"][-1]).max() > 1e-6
+    for name in ("prediction_translation_weight", "prediction_rotation_weight"):
+        with pytest.raises(slam_rs.InvalidInputError, match=name):
+            slam_rs.run(lateral, **{name: float("nan")})
 
 
 def test_subpixel_keyword(lateral):

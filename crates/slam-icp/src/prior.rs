@@ -1,4 +1,5 @@
-//! A term that holds the pose near a predicted one (`RegistrationSettings::prior_weight`).
+//! A term that holds the pose near a predicted one (`RegistrationSettings::
+//! prior_translation_weight` and `prior_rotation_weight`).
 //!
 //! The pose's departure from the prediction is measured at the source origin (the camera of an
 //! odometry frame): the rotation about it and its displacement. Each axis is weighted by a
@@ -12,16 +13,20 @@ use nalgebra::{Isometry3, Matrix6, Vector6};
 /// Adds the prior to the normal equations `h`, `b` of the left-perturbed pose `pose`
 /// (`sum J^T W J`, `sum J^T W r`; see [`crate::linearise`]): the residual is the rotation
 /// `log(R R_p^T)` and the displacement `t - t_p` of the source origin from the prediction
-/// `predicted`, weighted `weight` times the mean of `h`'s rotation diagonal (about the source
-/// origin) and of its translation diagonal. Nothing for a weight that is not positive.
+/// `predicted`, weighted `rotation_weight` times the mean of `h`'s rotation diagonal (about the
+/// source origin) and `translation_weight` times the mean of its translation diagonal. A weight
+/// that is not positive leaves its half out; nothing when neither is.
 pub fn add_pose_prior(
     h: &mut Matrix6<f64>,
     b: &mut Vector6<f64>,
     pose: &Isometry3<f64>,
     predicted: &Isometry3<f64>,
-    weight: f64,
+    rotation_weight: f64,
+    translation_weight: f64,
 ) {
-    if weight.is_nan() || weight <= 0.0 {
+    let positive = |w: f64| if w > 0.0 { w } else { 0.0 };
+    let (rotation_weight, translation_weight) = (positive(rotation_weight), positive(translation_weight));
+    if rotation_weight == 0.0 && translation_weight == 0.0 {
         return;
     }
     // A left perturbation (w, v) moves the origin c by w x c + v: in origin-centred
@@ -34,7 +39,7 @@ pub fn add_pose_prior(
     let centred = a.transpose() * *h * a;
     let mean =
         |from: usize| (centred[(from, from)] + centred[(from + 1, from + 1)] + centred[(from + 2, from + 2)]) / 3.0;
-    let (w_rot, w_trans) = (weight * mean(0), weight * mean(3));
+    let (w_rot, w_trans) = (rotation_weight * mean(0), translation_weight * mean(3));
     if !(w_rot.is_finite() && w_trans.is_finite()) {
         return;
     }
@@ -80,7 +85,7 @@ mod tests {
         );
         let data = Matrix6::<f64>::identity() * 1e-9;
         let (mut h, mut b) = (data, Vector6::zeros());
-        add_pose_prior(&mut h, &mut b, &shifted, &predicted, 1e6);
+        add_pose_prior(&mut h, &mut b, &shifted, &predicted, 1e6, 1e6);
         let d = step(&h, &b);
         assert!(Vector3::new(d[0], d[1], d[2]).norm() < 1e-9, "a displacement rotated: {d:?}");
         let after = moved(&shifted, &d);
@@ -91,11 +96,32 @@ mod tests {
         let mut after = predicted * Isometry3::rotation(Vector3::new(0.0, 0.0035, 0.0));
         for _ in 0..3 {
             let (mut h, mut b) = (data, Vector6::zeros());
-            add_pose_prior(&mut h, &mut b, &after, &predicted, 1e6);
+            add_pose_prior(&mut h, &mut b, &after, &predicted, 1e6, 1e6);
             after = moved(&after, &step(&h, &b));
         }
         let error = predicted.inverse() * after;
         assert!(error.rotation.angle() < 1e-5 && error.translation.vector.norm() < 1e-6, "{error:?}");
+    }
+
+    #[test]
+    fn a_translation_weight_alone_moves_the_origin_and_keeps_the_rotation() {
+        // A camera 40 m out, turned 0.2 rad and displaced 3 cm from its prediction: with the
+        // rotation's weight 0 the step puts the camera back on the predicted position and
+        // leaves its orientation where the data (neutral about the camera) had it.
+        let predicted = Isometry3::new(Vector3::new(40.0, 2.0, -5.0), Vector3::new(0.0, 0.3, 0.0));
+        let turned = predicted * Isometry3::rotation(Vector3::new(0.0, 0.2, 0.0));
+        let pose = Isometry3::from_parts(
+            Translation3::from(turned.translation.vector + Vector3::new(0.03, -0.01, 0.02)),
+            turned.rotation,
+        );
+        let mut uncentre = Matrix6::<f64>::identity();
+        uncentre.fixed_view_mut::<3, 3>(3, 0).copy_from(&(-pose.translation.vector.cross_matrix()));
+        let data = uncentre.transpose() * Matrix6::<f64>::identity() * 1e-9 * uncentre;
+        let (mut h, mut b) = (data, Vector6::zeros());
+        add_pose_prior(&mut h, &mut b, &pose, &predicted, 0.0, 1e6);
+        let after = moved(&pose, &step(&h, &b));
+        assert!((after.translation.vector - predicted.translation.vector).norm() < 1e-7, "{after:?}");
+        assert!((after.rotation.inverse() * pose.rotation).angle() < 1e-7, "the rotation moved");
     }
 
     #[test]
@@ -106,12 +132,12 @@ mod tests {
         let pose = Isometry3::identity();
         for scale in [1e-3, 1.0, 1e4] {
             let (mut h, mut b) = (Matrix6::<f64>::identity() * scale, Vector6::zeros());
-            add_pose_prior(&mut h, &mut b, &pose, &predicted, 0.25);
+            add_pose_prior(&mut h, &mut b, &pose, &predicted, 0.25, 0.25);
             let d = step(&h, &b);
             assert!((d[3] - 0.2).abs() < 1e-12 && d.rows(0, 3).norm() < 1e-12, "scale {scale}: {d:?}");
         }
         let (mut h, mut b) = (Matrix6::<f64>::identity(), Vector6::zeros());
-        add_pose_prior(&mut h, &mut b, &pose, &predicted, 0.0);
+        add_pose_prior(&mut h, &mut b, &pose, &predicted, 0.0, 0.0);
         assert_eq!((h, b), (Matrix6::identity(), Vector6::zeros()));
     }
 }

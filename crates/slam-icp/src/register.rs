@@ -140,7 +140,8 @@ fn validate(settings: &RegistrationSettings) -> Result<()> {
         ("photometric_weight", settings.photometric_weight),
         ("photometric_huber", settings.photometric_huber),
         ("kernel_spread", settings.kernel_spread),
-        ("prior_weight", settings.prior_weight),
+        ("prior_translation_weight", settings.prior_translation_weight),
+        ("prior_rotation_weight", settings.prior_rotation_weight),
     ] {
         if !(v.is_finite() && v >= 0.0) {
             return bad(format!("{name} = {v} must be finite and >= 0"));
@@ -467,7 +468,7 @@ fn iterate(
             let mut h = total.symmetric_h();
             let info_h = h;
             let mut b = total.b;
-            add_pose_prior(&mut h, &mut b, t, initial_guess, s.prior_weight);
+            add_pose_prior(&mut h, &mut b, t, initial_guess, s.prior_rotation_weight, s.prior_translation_weight);
             if total.inliers < 3 {
                 (*t, info_h, false)
             } else {

@@ -122,13 +122,16 @@ pub struct RegistrationSettings {
     /// chooses the shape, and `RobustKernel::None` stays plain least squares. `0`: the given
     /// scale, in metres.
     pub kernel_spread: f64,
-    /// When positive, a term that holds the pose near `initial_guess` (a motion prediction):
-    /// the rotation about the source origin and the origin's displacement, each axis weighted
-    /// by this fraction of the mean per-axis information of that iteration's pairs (see
-    /// [`crate::prior`]), so that it counts along directions the pairs leave loose and little
-    /// elsewhere. The Gauss-Newton methods only (point-to-point SVD ignores it); the returned
-    /// information matrix stays the pairs' alone. `0`: off.
-    pub prior_weight: f64,
+    /// When positive, a term that holds the source origin's position near the one
+    /// `initial_guess` (a motion prediction) gives it, each axis weighted by this fraction of
+    /// the mean per-axis translation information of that iteration's pairs about that origin
+    /// (see [`crate::prior`]), so that it counts along directions the pairs leave loose and
+    /// little elsewhere. The Gauss-Newton methods only (point-to-point SVD ignores it); the
+    /// returned information matrix stays the pairs' alone. `0`: off.
+    pub prior_translation_weight: f64,
+    /// The same for the rotation about the source origin, a fraction of the pairs' mean
+    /// per-axis rotation information about it. `0`: off.
+    pub prior_rotation_weight: f64,
     /// Use every k-th source point (uniform sampling; 1 = all).
     pub sampling_stride: usize,
     /// Maximum iterations per pyramid level.
@@ -171,7 +174,8 @@ impl Default for RegistrationSettings {
             max_correspondence_m: 1.0,
             kernel: RobustKernel::None,
             kernel_spread: 0.0,
-            prior_weight: 0.0,
+            prior_translation_weight: 0.0,
+            prior_rotation_weight: 0.0,
             sampling_stride: 1,
             max_iterations: 30,
             rotation_eps_rad: 1e-5,

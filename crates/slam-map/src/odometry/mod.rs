@@ -150,6 +150,8 @@ pub struct StereoOdometry {
     frames: Vec<(usize, Isometry3<f64>, f64)>,
     last_pose: Isometry3<f64>,
     velocity: Isometry3<f64>,
+    /// The motion between the two frames before those (`velocity` one frame earlier).
+    previous_velocity: Isometry3<f64>,
     /// Estimated world pose of the camera for the frame being processed, chosen when the
     /// previous frame came in: its registration cloud is keyed on the world's voxels through it
     /// ([`CloudStage::registration_cloud`]).
@@ -389,7 +391,8 @@ impl StereoOdometry {
             ("photometric_weight", settings.photometric_weight),
             ("photometric_huber", settings.photometric_huber),
             ("kernel_spread", settings.kernel_spread),
-            ("prediction_weight", settings.prediction_weight),
+            ("prediction_translation_weight", settings.prediction_translation_weight),
+            ("prediction_rotation_weight", settings.prediction_rotation_weight),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(Error::InvalidSetting { name, message: format!("{v} must be finite and >= 0") });
@@ -422,6 +425,7 @@ impl StereoOdometry {
             frames: Vec::new(),
             last_pose: Isometry3::identity(),
             velocity: Isometry3::identity(),
+            previous_velocity: Isometry3::identity(),
             frame_grid: Isometry3::identity(),
             next_grid: Isometry3::identity(),
             tracked_frames: 0,
@@ -787,22 +791,30 @@ impl StereoOdometry {
         self.next_grid = self.last_pose * self.velocity * self.velocity;
     }
 
-    /// The constant-velocity motion from the last frame to a frame at `timestamp_s`: the last
-    /// measured motion, stretched over the new interval when that differs from the one it was
-    /// measured over by more than [`RATE_TOLERANCE`] (a dropped or skipped frame, a camera
-    /// whose rate changed), at most [`MAX_INTERVAL_RATIO`] times; time stamp jitter within the
-    /// tolerance keeps the motion as measured.
-    fn constant_velocity_step(&self, timestamp_s: f64) -> Isometry3<f64> {
-        // `velocity` is the motion between the last two processed frames.
-        let ratio = match self.frames.as_slice() {
-            [.., (_, _, before), (_, _, last)] => Some((timestamp_s - last) / (last - before)),
-            _ => None,
+    /// The constant-velocity motion from the last frame to a frame at `timestamp_s`: the mean of
+    /// the last two measured motions when they span equal intervals (within [`RATE_TOLERANCE`]),
+    /// so that one frame's error does not set the next one's prediction, else the last one;
+    /// stretched over the new interval when that differs from the last by more than
+    /// [`RATE_TOLERANCE`] (a dropped or skipped frame, a camera whose rate changed), at most
+    /// [`MAX_INTERVAL_RATIO`] times; time stamp jitter within the tolerance keeps the motion as
+    /// measured. With it, whether the motion was kept as measured (not stretched).
+    fn constant_velocity_step(&self, timestamp_s: f64) -> (Isometry3<f64>, bool) {
+        let steady = |a: f64, b: f64| ((a / b) - 1.0).abs() <= RATE_TOLERANCE;
+        let (velocity, ratio) = match self.frames.as_slice() {
+            [.., (_, _, first), (_, _, before), (_, _, last)]
+                if self.tracked_frames >= 3 && steady(before - first, last - before) =>
+            {
+                let mean = (crate::se3::log(&self.velocity) + crate::se3::log(&self.previous_velocity)) * 0.5;
+                (crate::se3::exp(&mean), Some((timestamp_s - last) / (last - before)))
+            }
+            [.., (_, _, before), (_, _, last)] => (self.velocity, Some((timestamp_s - last) / (last - before))),
+            _ => (self.velocity, None),
         };
         match ratio {
             Some(r) if r.is_finite() && r >= 0.0 && (r - 1.0).abs() > RATE_TOLERANCE => {
-                crate::se3::exp(&(crate::se3::log(&self.velocity) * r.min(MAX_INTERVAL_RATIO)))
+                (crate::se3::exp(&(crate::se3::log(&velocity) * r.min(MAX_INTERVAL_RATIO))), false)
             }
-            _ => self.velocity,
+            _ => (velocity, true),
         }
     }
 
@@ -865,7 +877,13 @@ impl StereoOdometry {
         // The predicted motion since the previous frame: the prior when given (the first frame
         // has no previous one), else constant velocity.
         let prior = motion_prior.filter(|_| !self.frames.is_empty());
-        let step = prior.copied().unwrap_or_else(|| self.constant_velocity_step(frame.timestamp_s));
+        // Only a motion measured over the same interval is weighed in as a prediction (below): a
+        // stretched one, or an external prior with errors of its own (a slipping wheel), only
+        // starts the search.
+        let (step, weighable) = match prior {
+            Some(p) => (*p, false),
+            None => self.constant_velocity_step(frame.timestamp_s),
+        };
         let prediction = self.last_pose * step;
         let mut flags = FrameFlags { motion_prior: prior.is_some(), ..FrameFlags::default() };
         let t_cloud = start.elapsed();
@@ -898,8 +916,15 @@ impl StereoOdometry {
             None => (Isometry3::identity(), 1.0, 0.0, 0, None),
             Some(target) => {
                 // The prediction also weighs in once it rests on a measured motion.
-                let prior_weight = if coarse_start { 0.0 } else { self.settings.prediction_weight };
-                let settings = RegistrationSettings { prior_weight, ..self.registration_settings(voxel_m) };
+                let (prior_translation_weight, prior_rotation_weight) = match weighable && !coarse_start {
+                    true => (self.settings.prediction_translation_weight, self.settings.prediction_rotation_weight),
+                    false => (0.0, 0.0),
+                };
+                let settings = RegistrationSettings {
+                    prior_translation_weight,
+                    prior_rotation_weight,
+                    ..self.registration_settings(voxel_m)
+                };
                 let start = match (coarse_start, &self.coarse_target) {
                     (true, Some(coarse_target)) => {
                         let plain =
@@ -971,6 +996,7 @@ impl StereoOdometry {
         start: Instant,
         (t_disparity, t_cloud, t_registration): (Duration, Duration, Duration),
     ) -> FrameReport {
+        self.previous_velocity = self.velocity;
         self.velocity = if self.frames.is_empty() { Isometry3::identity() } else { self.last_pose.inverse() * pose };
         self.tracked_frames = if flags.registration_failed { 0 } else { self.tracked_frames + 1 };
         self.last_pose = pose;
@@ -1540,29 +1566,65 @@ mod tests {
         }
     }
 
+    /// RMS error of the frame-to-frame translations of `frames` of `seq` run with `settings`.
+    fn frame_step_rms(seq: &slam_sim::Sequence, frames: &[StereoFrame], settings: OdometrySettings) -> f64 {
+        let mut odo = StereoOdometry::new(*seq.rig(), settings).unwrap();
+        let poses: Vec<_> = frames.iter().map(|f| odo.process(f).unwrap().T_world_camera).collect();
+        let sum_sq: f64 = (1..poses.len())
+            .map(|i| {
+                let truth = seq.poses()[i - 1].inverse() * seq.poses()[i];
+                let step = poses[i - 1].inverse() * poses[i];
+                (truth.inverse() * step).translation.vector.norm_squared()
+            })
+            .sum();
+        (sum_sq / (poses.len() - 1) as f64).sqrt()
+    }
+
+    /// Free and default-weighted RMS frame-to-frame errors on `seq`'s first 24 frames.
+    fn free_and_weighed_step_errors(seq: &slam_sim::Sequence) -> (f64, f64) {
+        let frames: Vec<_> = (0..24).map(|i| seq.frame(i).unwrap().into_stereo_frame().unwrap()).collect();
+        let weighed = OdometrySettings { loop_closure: false, ..OdometrySettings::default() };
+        let free = OdometrySettings { prediction_translation_weight: 0.0, ..weighed.clone() };
+        (frame_step_rms(seq, &frames, free), frame_step_rms(seq, &frames, weighed))
+    }
+
     #[test]
     fn a_weighed_prediction_steadies_the_frames_of_a_steady_motion() {
         // The frontal room at 320x240 moves at constant velocity; each frame's pose scatters
         // around it, mostly by a sideways step traded against a yaw about the far wall. With
-        // the prediction weighed in, the frame-to-frame motion errs less.
+        // the predicted position weighed in (the default), the frame-to-frame motion errs less.
         let config = SimConfig { width: 320, height: 240, seed: 42, frames: Some(24), ..SimConfig::default() };
         let seq = Preset::Frontal.sequence(&config).unwrap();
-        let frames: Vec<_> = (0..24).map(|i| seq.frame(i).unwrap().into_stereo_frame().unwrap()).collect();
-        let step_error = |prediction_weight: f64| {
-            let settings = OdometrySettings { loop_closure: false, prediction_weight, ..OdometrySettings::default() };
-            let mut odo = StereoOdometry::new(*seq.rig(), settings).unwrap();
-            let poses: Vec<_> = frames.iter().map(|f| odo.process(f).unwrap().T_world_camera).collect();
-            let sum_sq: f64 = (1..poses.len())
-                .map(|i| {
-                    let truth = seq.poses()[i - 1].inverse() * seq.poses()[i];
-                    let step = poses[i - 1].inverse() * poses[i];
-                    (truth.inverse() * step).translation.vector.norm_squared()
-                })
-                .sum();
-            (sum_sq / (poses.len() - 1) as f64).sqrt()
-        };
-        let (free, weighed) = (step_error(0.0), step_error(0.07));
+        let (free, weighed) = free_and_weighed_step_errors(&seq);
         eprintln!("RMS frame-to-frame error: {:.2} mm free, {:.2} mm weighed", free * 1e3, weighed * 1e3);
+        assert!(weighed < 0.8 * free, "{:.2} mm weighed against {:.2} mm", weighed * 1e3, free * 1e3);
+    }
+
+    #[test]
+    fn a_weighed_prediction_follows_a_platform_that_speeds_up_and_slows_down() {
+        // The same room, the camera starting from rest, reaching twice its mean speed halfway
+        // and stopping again (1 m in steps of 0 to 87 mm, changing by up to 12 mm from frame to
+        // frame): a prediction that held on to the last speed would lag behind; weighed by the
+        // pairs' information it still steadies the frames (3.73 -> 2.22 mm when written).
+        let config = SimConfig { width: 320, height: 240, seed: 42, frames: Some(24), ..SimConfig::default() };
+        let frontal = Preset::Frontal.sequence(&config).unwrap();
+        let poses: Vec<_> = (0..24)
+            .map(|i| {
+                let s = f64::from(i) / 23.0;
+                let travelled = s - (2.0 * std::f64::consts::PI * s).sin() / (2.0 * std::f64::consts::PI);
+                Isometry3::translation(0.0, 0.0, 1.0 * travelled)
+            })
+            .collect();
+        let seq = slam_sim::Sequence::new(
+            "stop-and-go",
+            *frontal.rig(),
+            frontal.scene().clone(),
+            &poses,
+            frontal.settings().clone(),
+        )
+        .unwrap();
+        let (free, weighed) = free_and_weighed_step_errors(&seq);
+        eprintln!("stop and go, RMS frame-to-frame error: {:.2} mm free, {:.2} mm weighed", free * 1e3, weighed * 1e3);
         assert!(weighed < 0.8 * free, "{:.2} mm weighed against {:.2} mm", weighed * 1e3, free * 1e3);
     }
 

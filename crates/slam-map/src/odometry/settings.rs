@@ -47,16 +47,20 @@ pub struct OdometrySettings {
     /// kernel then follows the noise of the scene (stereo depths at 2 m or at 15 m) rather than
     /// its voxel. `0`: `kernel`'s own scale.
     pub kernel_spread: f64,
-    /// Weight of the predicted pose (constant velocity, or the external motion prior) in a
-    /// frame's registration, a fraction of the pairs' mean information per axis
-    /// (`slam_icp::RegistrationSettings::prior_weight`): it holds the directions the scene
-    /// leaves loose, such as a rotation about a far wall traded against a sideways step, to the
-    /// motion model. Not applied while the velocity is unmeasured (the start, after a failure).
-    /// `0` (the default): the prediction is only the registration's starting point. About 0.07
-    /// steadies a platform that moves smoothly (the synthetic runs); on the real KITTI clip it
-    /// helped the runs from half the start frames and hurt the others, so it is not on by
-    /// default.
-    pub prediction_weight: f64,
+    /// Weight of the constant-velocity prediction of the camera's position in a frame's
+    /// registration, a fraction of the pairs' mean translation information per axis
+    /// (`slam_icp::RegistrationSettings::prior_translation_weight`): it holds the directions
+    /// the scene leaves loose, such as a sideways step traded against a rotation about a far
+    /// wall, to the motion model, like the inertia of a vehicle or a carried rig. Applied only
+    /// to a motion measured over the same frame interval: not while the velocity is unmeasured
+    /// (the start, after a failure), not across a dropped frame, and not to an external motion
+    /// prior, whose own errors (a slipping wheel) it would hold on to. `0`: the prediction is
+    /// only the registration's starting point.
+    pub prediction_translation_weight: f64,
+    /// The same for the predicted orientation (`slam_icp::RegistrationSettings::
+    /// prior_rotation_weight`). `0` (the default): turns are left to the scene, which measures
+    /// them best, and a platform changes its heading faster than its speed.
+    pub prediction_rotation_weight: f64,
     /// Weight of the photometric term of the frame-to-map registration (GICP and point-to-plane;
     /// see `slam_icp::photometric`): the intensity of the frame's points against the local map's
     /// intensity gradients along its surfaces, which holds the motion along textured walls and
@@ -119,7 +123,8 @@ impl Default for OdometrySettings {
             method: Method::Gicp,
             kernel: RobustKernel::Huber(0.5),
             kernel_spread: 0.6,
-            prediction_weight: 0.0,
+            prediction_translation_weight: 0.1,
+            prediction_rotation_weight: 0.0,
             photometric_weight: 100.0,
             photometric_huber: 0.75,
             max_iterations: 30,
@@ -151,8 +156,10 @@ pub struct RecordedSettings {
     pub kernel_voxels: f64,
     /// [`OdometrySettings::kernel_spread`] (`0`: the scale is `kernel_voxels`).
     pub kernel_spread: f64,
-    /// [`OdometrySettings::prediction_weight`].
-    pub prediction_weight: f64,
+    /// [`OdometrySettings::prediction_translation_weight`].
+    pub prediction_translation_weight: f64,
+    /// [`OdometrySettings::prediction_rotation_weight`].
+    pub prediction_rotation_weight: f64,
     /// [`OdometrySettings::photometric_weight`].
     pub photometric: f64,
     /// [`OdometrySettings::photometric_huber`].
@@ -178,7 +185,8 @@ impl OdometrySettings {
             method: self.method.name(),
             kernel_voxels: self.kernel.scale().unwrap_or(0.0),
             kernel_spread: self.kernel_spread,
-            prediction_weight: self.prediction_weight,
+            prediction_translation_weight: self.prediction_translation_weight,
+            prediction_rotation_weight: self.prediction_rotation_weight,
             photometric: self.photometric_weight,
             photometric_huber: self.photometric_huber,
             disparity_offset_px: self.disparity_offset_px,
