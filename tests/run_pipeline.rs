@@ -121,19 +121,7 @@ fn kitti_clip_runs_with_bounded_drift() {
 fn a_missing_right_image_is_skipped_and_reported() {
     let dir = tempfile::tempdir().unwrap();
     let seq = dir.path().join("seq");
-    run(&[
-        "simulate",
-        "frontal",
-        "--out",
-        seq.to_str().unwrap(),
-        "--frames",
-        "6",
-        "--width",
-        "320",
-        "--height",
-        "240",
-        "--json",
-    ]);
+    render_frontal(&seq, 6);
     std::fs::remove_file(seq.join("image_r/000003.png")).unwrap();
     let out = dir.path().join("out");
     let r = run(&["run", seq.to_str().unwrap(), "--out", out.to_str().unwrap(), "--json"]);
@@ -142,6 +130,77 @@ fn a_missing_right_image_is_skipped_and_reported() {
     assert_eq!(skipped.len(), 1);
     assert!(skipped[0].as_str().unwrap().contains("000003.png"));
     assert_eq!(Trajectory::read_tum(&out.join("trajectory.txt")).unwrap().len(), 5);
+}
+
+/// Renders `frames` frames of the frontal preset at 320x240 into `dir` (KITTI layout).
+fn render_frontal(dir: &Path, frames: usize) {
+    let frames = frames.to_string();
+    let dir = dir.to_str().unwrap();
+    run(&["simulate", "frontal", "--out", dir, "--frames", &frames, "--width", "320", "--height", "240", "--json"]);
+}
+
+#[test]
+fn a_frame_that_fails_to_decode_is_skipped_and_reported() {
+    // Frame 2's left image is cut off mid-file (as a copy interrupted by a full disk leaves
+    // it): the run warns, lists it, and goes on with the other five frames, near the truth.
+    let dir = tempfile::tempdir().unwrap();
+    let seq = dir.path().join("seq");
+    render_frontal(&seq, 6);
+    let left = seq.join("image_l/000002.png");
+    let bytes = std::fs::read(&left).unwrap();
+    std::fs::write(&left, &bytes[..bytes.len() / 3]).unwrap();
+    let out = dir.path().join("out");
+    let r = run(&["run", seq.to_str().unwrap(), "--out", out.to_str().unwrap(), "--json"]);
+    assert_eq!(r["frames"], 5);
+    let skipped = r["skipped_frames"].as_array().unwrap();
+    assert_eq!(skipped.len(), 1, "{skipped:?}");
+    assert!(skipped[0].as_str().unwrap().contains("000002.png"), "{skipped:?}");
+    assert_eq!(Trajectory::read_tum(&out.join("trajectory.txt")).unwrap().len(), 5);
+    let ate = metric(&r, &["ate", "translation_m", "rmse"]);
+    assert!(ate < 0.02, "ATE {ate} m across the skipped frame");
+}
+
+#[test]
+fn an_interrupted_run_leaves_trajectories_of_the_frames_so_far() {
+    // A run killed as soon as its first checkpoint (10 frames) is on disk: both trajectory
+    // files parse, hold a whole number of checkpoints (the KITTI file is written after the TUM
+    // one, so it may be one checkpoint behind), and hold the poses the uninterrupted run gives
+    // those frames (a rerun starts clean; there is no --resume).
+    let dir = tempfile::tempdir().unwrap();
+    let seq = dir.path().join("seq");
+    render_frontal(&seq, 60);
+    let (killed, full) = (dir.path().join("killed"), dir.path().join("full"));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_slam-rs"))
+        .args(["run", seq.to_str().unwrap(), "--out", killed.to_str().unwrap(), "--json"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let kitti_path = killed.join("trajectory_kitti.txt");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    while !kitti_path.exists() && std::time::Instant::now() < deadline {
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    let finished_first = child.try_wait().unwrap().is_some();
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(kitti_path.exists(), "no checkpoint within two minutes");
+    let tum = Trajectory::read_tum(&killed.join("trajectory.txt")).unwrap();
+    let kitti = Trajectory::read_kitti(&kitti_path).unwrap();
+    eprintln!("killed with {} / {} poses written (finished first: {finished_first})", tum.len(), kitti.len());
+    let whole_checkpoints = |n: usize| n >= 10 && (n.is_multiple_of(10) || n == 60);
+    assert!(whole_checkpoints(tum.len()) && whole_checkpoints(kitti.len()), "{} / {} poses", tum.len(), kitti.len());
+    assert!(kitti.len() <= tum.len() && tum.len() <= kitti.len() + 10);
+    run(&["run", seq.to_str().unwrap(), "--out", full.to_str().unwrap(), "--json"]);
+    let whole = Trajectory::read_tum(&full.join("trajectory.txt")).unwrap();
+    for (written, poses) in [("TUM", &tum.poses), ("KITTI", &kitti.poses)] {
+        for (a, b) in poses.iter().zip(&whole.poses) {
+            assert!(
+                (a.inverse() * b).translation.vector.norm() < 1e-6,
+                "the {written} checkpoint differs from the full run"
+            );
+        }
+    }
 }
 
 #[test]
