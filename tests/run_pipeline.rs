@@ -60,10 +60,24 @@ fn lateral_preset_drifts_little_and_writes_valid_outputs() {
     let drift = metric(&r, &["drift", "translation_pct"]);
     let final_m = metric(&r, &["final_pose", "translation_m"]);
     eprintln!("lateral 320x240x20: drift {drift:.3}% final {final_m:.4} m");
-    // Measured 0.75 % (6.8 mm final; 2.44 % and 15.6 mm without the photometric term): 20
+    // Measured 0.41 % (3.3 mm final; 0.75 % and 6.8 mm before the weighed prediction): 20
     // frames at 320x240 are a short, noisy run.
-    assert!(drift < 1.2, "lateral drift {drift}%");
+    assert!(drift < 0.8, "lateral drift {drift}%");
     check_outputs(dir.path(), 20);
+}
+
+#[test]
+fn the_lateral_and_frontal_replicas_drift_at_most_half_a_percent() {
+    // The original work's two straight runs, at full size and with the defaults: measured
+    // 0.294 % (lateral) and 0.417 % (frontal) drift; the goal is 0.5 %.
+    let dir = tempfile::tempdir().unwrap();
+    for preset in ["lateral", "frontal"] {
+        let out = dir.path().join(preset);
+        let r = run(&["run", &format!("sim:{preset}"), "--json", "--out", out.to_str().unwrap()]);
+        let drift = metric(&r, &["drift", "translation_pct"]);
+        eprintln!("{preset}: drift {drift:.3} %");
+        assert!(drift < 0.5, "{preset}: drift {drift} %");
+    }
 }
 
 #[test]
@@ -111,9 +125,10 @@ fn kitti_clip_runs_with_bounded_drift() {
     assert_eq!(r["frames"], 51);
     let drift = metric(&r, &["drift", "translation_pct"]);
     eprintln!("KITTI straight_51: drift {drift:.3}% ATE {:.3} m", metric(&r, &["ate", "translation_m", "rmse"]));
-    // Measured 0.94 % (ATE 0.12 m; 1.38 % and 0.21 m without the photometric term). The
-    // matched disparities of this clip read about 0.15 px short, which stretches the motion.
-    assert!(drift < 1.2, "KITTI drift {drift}%");
+    // Measured 0.95 % (ATE 0.12 m; 1.45 % and 0.23 m without the photometric term); the goal
+    // is 1 %. The matched disparities of this clip read about 0.15 px short, which stretches
+    // the motion.
+    assert!(drift < 1.0, "KITTI drift {drift}%");
     check_outputs(dir.path(), 51);
 }
 
@@ -224,11 +239,11 @@ fn loop_closure_on_the_circle_preset_cuts_the_error() {
     let final_closed = metric(&closed, &["final_pose", "translation_m"]);
     eprintln!("circle: final error {:.1} mm after loop closure", final_closed * 1e3);
     assert!(loops >= 3, "only {loops} loop closures accepted");
-    // Measured 8.3 mm / 0.17 deg (the goal: 1 cm / 0.2 deg).
-    assert!(final_closed < 0.012, "final error {final_closed} m after loop closure");
-    assert!(rot_closed < 0.22, "final rotation {rot_closed} deg after loop closure");
-    // Measured ATE 0.010 m with loops vs 0.031 m without (geometry only 0.022 / 0.059; 0.049 /
-    // 0.066 before the coarse-to-fine start).
+    // Measured 2.4 mm / 0.060 deg (the goal: 1 cm / 0.2 deg).
+    assert!(final_closed < 0.01, "final error {final_closed} m after loop closure");
+    assert!(rot_closed < 0.2, "final rotation {rot_closed} deg after loop closure");
+    // Measured ATE 0.005 m with loops vs 0.022 m without (0.010 / 0.031 before the weighed
+    // prediction; geometry only then 0.022 / 0.059).
     assert!(ate_closed < 0.025 && ate_closed < ate_open, "loop closure ATE {ate_closed} vs odometry {ate_open}");
     assert!(rot_closed < 0.5 * rot_open, "final rotation {rot_closed} vs {rot_open} deg");
     assert!(open["loop_closures"].as_array().unwrap().is_empty());
