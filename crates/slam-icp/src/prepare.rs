@@ -29,7 +29,8 @@ pub struct Level {
     pub covariances: Option<Vec<Matrix3<f32>>>,
     /// HS-disk colour coordinates (see [`crate::hsi`]).
     pub hs: Option<Vec<[f32; 2]>>,
-    /// Kd-tree over `points` (built with [`PrepareSettings::target_search`]).
+    /// kiddo kd-tree over `points` (built with [`PrepareSettings::target_search`] when there are
+    /// no `neighbourhoods`, whose own k-NN tree answers the searches then).
     pub tree: Option<KdTree3>,
     /// Every point's nearest neighbours (built with [`PrepareSettings::target_search`], from the
     /// k-NN of the normals or covariances, or from a k-NN of their own when there are none): the
@@ -134,7 +135,6 @@ impl Level {
             return Err(Error::TooFewPoints { what, needed: MIN_POINTS, found: n });
         }
         let points = cloud.positions.clone();
-        let tree = if settings.target_search { Some(KdTree3::build(&points)?) } else { None };
         let need_geometry = settings.normals || settings.covariances;
         let intensity = match (&cloud.colors, settings.photometric) {
             (Some(c), true) => Some(c.par_iter().map(|rgb| photometric::intensity(*rgb)).collect::<Vec<_>>()),
@@ -163,6 +163,9 @@ impl Level {
             let covariances = if settings.covariances { Some(covs) } else { None };
             (Some(nrms), settings.normals, covariances, hoods)
         };
+        // The lists' own k-NN tree answers what they cannot; kiddo's only where there is none.
+        let listed_tree = neighbourhoods.as_ref().is_some_and(|h| h.tree.is_some());
+        let tree = if settings.target_search && !listed_tree { Some(KdTree3::build(&points)?) } else { None };
         let intensity_gradients = match (&intensity, &surface_normals, &neighbourhoods) {
             (Some(i), Some(nm), Some(h)) => Some(photometric::intensity_gradients(&points, nm, i, h)),
             _ => None,
@@ -245,7 +248,7 @@ impl PreparedCloud {
     /// a source that turns out to be needed as a target later (the odometry's keyframes).
     pub fn build_trees(&mut self) -> Result<()> {
         for level in &mut self.levels {
-            if level.tree.is_none() {
+            if level.tree.is_none() && level.neighbourhoods.as_ref().is_none_or(|h| h.tree.is_none()) {
                 level.tree = Some(KdTree3::build(&level.points)?);
             }
         }

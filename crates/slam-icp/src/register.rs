@@ -164,11 +164,37 @@ fn require<'a, T>(
     v.as_deref().ok_or(Error::MissingAttribute { what, attribute, needed_by: by })
 }
 
+/// A target's nearest-point search (see [`Inputs::tgt_search`]).
+#[derive(Clone, Copy)]
+enum TargetSearch<'a> {
+    /// kiddo's tree (exact or approximate queries).
+    Kiddo(&'a KdTree3),
+    /// The k-NN tree of the target's neighbour lists (exact queries).
+    Lists(&'a slam_cloud::KnnTree),
+}
+
+impl TargetSearch<'_> {
+    /// The nearest target point to `query` and its squared distance (`NO_MATCH` and infinity
+    /// for none); `approx` takes kiddo's approximate search where there is one.
+    #[inline]
+    fn nearest(self, query: &[f32; 3], approx: bool) -> (u32, f32) {
+        match self {
+            Self::Kiddo(tree) if approx => tree.nearest_approx(query),
+            Self::Kiddo(tree) => tree.nearest(query),
+            Self::Lists(tree) => {
+                tree.nearest_below(*query, f32::INFINITY).map_or((NO_MATCH, f32::INFINITY), |(i, d2)| (i as u32, d2))
+            }
+        }
+    }
+}
+
 /// Attributes a level pair must provide for the settings, borrowed once.
 struct Inputs<'a> {
     src: &'a Level,
     tgt: &'a Level,
-    tgt_tree: &'a KdTree3,
+    /// The target's nearest-point search for the queries its neighbour lists cannot start:
+    /// kiddo's tree, or the lists' own k-NN tree.
+    tgt_search: TargetSearch<'a>,
     tgt_normals: Option<&'a [Vector3<f32>]>,
     src_normals: Option<&'a [Vector3<f32>]>,
     src_covs: Option<&'a [Matrix3<f32>]>,
@@ -181,15 +207,22 @@ struct Inputs<'a> {
 
 impl<'a> Inputs<'a> {
     fn new(src: &'a Level, tgt: &'a Level, s: &RegistrationSettings) -> Result<Self> {
-        let tgt_tree = tgt.tree.as_ref().ok_or(Error::MissingAttribute {
-            what: "target",
-            attribute: "kd-tree",
-            needed_by: "every registration (PrepareSettings::target_search)",
-        })?;
+        let listed_tree = tgt.neighbourhoods.as_ref().and_then(|h| h.tree.as_ref());
+        let tgt_search = match (&tgt.tree, listed_tree) {
+            (Some(tree), _) => TargetSearch::Kiddo(tree),
+            (None, Some(tree)) => TargetSearch::Lists(tree),
+            (None, None) => {
+                return Err(Error::MissingAttribute {
+                    what: "target",
+                    attribute: "kd-tree",
+                    needed_by: "every registration (PrepareSettings::target_search)",
+                });
+            }
+        };
         let mut inputs = Inputs {
             src,
             tgt,
-            tgt_tree,
+            tgt_search,
             tgt_normals: tgt.normals.as_deref(),
             src_normals: src.normals.as_deref(),
             src_covs: None,
@@ -279,7 +312,7 @@ fn iterate(
     let stride = s.sampling_stride;
     let src_pts = &inp.src.points;
     let tgt_pts = &inp.tgt.points;
-    let tree = inp.tgt_tree;
+    let search = inp.tgt_search;
     let hoods = inp.tgt.neighbourhoods.as_ref();
     let max_d2 = (max_corr_m * max_corr_m).min(f32::MAX as f64) as f32;
     let t32: Isometry3<f32> = nalgebra::convert(*t);
@@ -310,11 +343,7 @@ fn iterate(
                 };
                 h.nearest(tgt_pts, &query, start)
             });
-            let (idx, d2) = match kept {
-                Some(found) => found,
-                None if approx => tree.nearest_approx(&query),
-                None => tree.nearest(&query),
-            };
+            let (idx, d2) = kept.unwrap_or_else(|| search.nearest(&query, approx));
             last = idx;
             if d2 > max_d2 {
                 pair.target = NO_MATCH;
@@ -671,7 +700,8 @@ mod tests {
 
     #[test]
     fn neighbour_lists_leave_every_registration_unchanged() {
-        // The lists only spare tree searches: the same pairs, so the same poses bit for bit.
+        // The lists (with their k-NN tree for what they cannot prove) only spare searches of
+        // kiddo's tree: the same pairs, so the same poses bit for bit.
         let target_cloud = surface(60);
         let truth = Isometry3::new(Vector3::new(0.03, -0.02, 0.01), Vector3::new(0.02, 0.03, -0.04));
         let mut source_cloud = target_cloud.clone();
@@ -681,9 +711,10 @@ mod tests {
         let with_lists = PreparedCloud::new(&target_cloud, &prep).unwrap();
         let mut without = PreparedCloud::new(&target_cloud, &prep).unwrap();
         for level in &mut without.levels {
-            assert!(level.neighbourhoods.is_some());
+            assert!(level.neighbourhoods.is_some() && level.tree.is_none());
             level.neighbourhoods = None;
         }
+        without.build_trees().unwrap();
         // A target without geometry (point-to-point) gets lists of its own.
         let bare = PrepareSettings { normals: false, covariances: false, ..prep.clone() };
         let bare_lists = PreparedCloud::new(&target_cloud, &bare).unwrap();
@@ -692,6 +723,7 @@ mod tests {
             assert!(level.neighbourhoods.is_some() && level.normals.is_none());
             level.neighbourhoods = None;
         }
+        bare_without.build_trees().unwrap();
         let point = [Method::PointToPointSvd, Method::PointToPointGaussNewton];
         let all = [Method::PointToPointSvd, Method::PointToPointGaussNewton, Method::PointToPlane, Method::Gicp];
         let cases =
