@@ -49,10 +49,10 @@ pub struct RunArgs {
     /// pair distance, so that it follows the scene's noise (0: the fixed --huber scale).
     #[arg(long, default_value_t = OdometrySettings::default().kernel_spread)]
     pub huber_spread: f64,
-    /// Weight of the predicted camera position (constant velocity, or --odometry) in each
-    /// frame's registration, a fraction of the pairs' mean translation information per axis:
-    /// holds the directions the scene leaves loose to the motion model (0: the prediction only
-    /// starts the search).
+    /// Weight of the constant-velocity prediction of the camera position in each frame's
+    /// registration, a fraction of the pairs' mean translation information per axis: holds the
+    /// directions the scene leaves loose to the motion model (0: the prediction only starts the
+    /// search; an --odometry prior always only starts it).
     #[arg(long, default_value_t = OdometrySettings::default().prediction_translation_weight)]
     pub prediction_translation_weight: f64,
     /// The same for the predicted orientation (0: turns are left to the scene).

@@ -33,15 +33,15 @@ fn auto_num_disparities(rig: &StereoRig) -> u32 {
 }
 
 /// The `slam-rs run` flags `Slam` and `run` take as keywords (`--huber`, `--huber-spread`,
-/// `--prediction-translation-weight`, `--prediction-rotation-weight`, `--disparity-offset`, `--depth-taper`, `--keyframe-overlap`,
-/// `--photometric`, `--photometric-huber`, `--subpixel`).
+/// `--prediction-translation-weight`, `--prediction-rotation-weight`, `--disparity-offset`,
+/// `--depth-taper`, `--keyframe-overlap`, `--photometric`, `--photometric-huber`, `--subpixel`).
 #[derive(Debug, Clone, Copy)]
 struct RunFlags {
     /// Huber kernel scale in registration voxels; 0: plain least squares.
     huber: f64,
     /// Huber threshold as a multiple of each iteration's RMS pair distance; 0: `huber`'s scale.
     huber_spread: f64,
-    /// Weight of the predicted camera position in each registration; 0: it only starts the search.
+    /// Weight of the constant-velocity position in each registration; 0: it only starts the search.
     prediction_translation_weight: f64,
     /// Weight of the predicted orientation in each registration; 0: turns are left to the scene.
     prediction_rotation_weight: f64,
@@ -426,8 +426,7 @@ fn open_input(input: &Bound<'_, PyAny>) -> PyResult<Box<dyn StereoSource>> {
 #[pyo3(signature = (input, out=None, *, method="gicp", voxel=None, max_depth=None, num_disparities=None,
     loop_closure=true, max_frames=None, huber=0.5, huber_spread=0.6, prediction_translation_weight=0.1,
     prediction_rotation_weight=0.0, disparity_offset=0.0, depth_taper=0.0, keyframe_overlap=0.0, photometric=100.0,
-    photometric_huber=0.75, subpixel="intensity",
-    odometry=None, disparity_dir=None))]
+    photometric_huber=0.75, subpixel="intensity", odometry=None, disparity_dir=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn run<'py>(
     py: Python<'py>,

@@ -116,7 +116,7 @@ mod tests {
         );
         let mut uncentre = Matrix6::<f64>::identity();
         uncentre.fixed_view_mut::<3, 3>(3, 0).copy_from(&(-pose.translation.vector.cross_matrix()));
-        let data = uncentre.transpose() * Matrix6::<f64>::identity() * 1e-9 * uncentre;
+        let data = uncentre.transpose() * uncentre * 1e-9;
         let (mut h, mut b) = (data, Vector6::zeros());
         add_pose_prior(&mut h, &mut b, &pose, &predicted, 0.0, 1e6);
         let after = moved(&pose, &step(&h, &b));

@@ -916,9 +916,10 @@ impl StereoOdometry {
             None => (Isometry3::identity(), 1.0, 0.0, 0, None),
             Some(target) => {
                 // The prediction also weighs in once it rests on a measured motion.
-                let (prior_translation_weight, prior_rotation_weight) = match weighable && !coarse_start {
-                    true => (self.settings.prediction_translation_weight, self.settings.prediction_rotation_weight),
-                    false => (0.0, 0.0),
+                let (prior_translation_weight, prior_rotation_weight) = if weighable && !coarse_start {
+                    (self.settings.prediction_translation_weight, self.settings.prediction_rotation_weight)
+                } else {
+                    (0.0, 0.0)
                 };
                 let settings = RegistrationSettings {
                     prior_translation_weight,
@@ -1612,7 +1613,7 @@ mod tests {
             .map(|i| {
                 let s = f64::from(i) / 23.0;
                 let travelled = s - (2.0 * std::f64::consts::PI * s).sin() / (2.0 * std::f64::consts::PI);
-                Isometry3::translation(0.0, 0.0, 1.0 * travelled)
+                Isometry3::translation(0.0, 0.0, travelled)
             })
             .collect();
         let seq = slam_sim::Sequence::new(
