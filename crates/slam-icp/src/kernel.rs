@@ -54,7 +54,11 @@ impl RobustKernel {
         if !(multiple > 0.0 && count > 0 && sum_sq > 0.0) {
             return self;
         }
-        let c = multiple * (sum_sq / count as f64).sqrt();
+        self.with_scale(multiple * (sum_sq / count as f64).sqrt())
+    }
+
+    /// This kernel's shape at scale `c` ([`RobustKernel::None`] stays itself).
+    pub fn with_scale(self, c: f64) -> Self {
         match self {
             RobustKernel::None => RobustKernel::None,
             RobustKernel::Huber(_) => RobustKernel::Huber(c),

@@ -333,13 +333,7 @@ fn keeping_geometry(cloud: &PointCloud, mut settings: PrepareSettings) -> Prepar
 
 /// A robust kernel whose scale is given in voxels, with the scale in metres.
 fn kernel_in_metres(kernel: RobustKernel, voxel_m: f64) -> RobustKernel {
-    match kernel {
-        RobustKernel::None => RobustKernel::None,
-        RobustKernel::Huber(c) => RobustKernel::Huber(c * voxel_m),
-        RobustKernel::Cauchy(c) => RobustKernel::Cauchy(c * voxel_m),
-        RobustKernel::GemanMcClure(c) => RobustKernel::GemanMcClure(c * voxel_m),
-        RobustKernel::Tukey(c) => RobustKernel::Tukey(c * voxel_m),
-    }
+    kernel.scale().map_or(kernel, |c| kernel.with_scale(c * voxel_m))
 }
 
 /// Reorders a rotation-first 6x6 information into the pose graph's translation-first order.
