@@ -18,13 +18,13 @@ def ensure(pkg, mod):
     except ImportError:
         subprocess.check_call([sys.executable, "-m", "pip", "install", "-q", pkg])
 
-for pkg, mod in [("small_gicp", "small_gicp"), ("open3d", "open3d"), ("kiss-icp", "kiss_icp")]:
+for pkg, mod in [("small_gicp", "small_gicp"), ("open3d", "open3d"), ("kiss-icp", "kiss_icp"), ("scipy", "scipy")]:
     ensure(pkg, mod)
 
 import numpy as np
 import open3d as o3d
 import small_gicp
-from scipy.spatial.transform import Rotation  # pulled in by open3d's dependencies
+from scipy.spatial.transform import Rotation
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

@@ -16,6 +16,7 @@ use nalgebra::Point3;
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
+use crate::knn_admit::{ADMIT_SLACK, LeafAdmit, unpack};
 use crate::neighbours::Neighbour;
 
 /// Most points in one leaf.
@@ -211,7 +212,7 @@ impl Candidates for NearestOne {
 }
 
 /// Reusable buffers of one rayon task answering query groups ([`KnnTree::map_all`]).
-#[derive(Debug, Default)]
+#[derive(Debug)]
 struct GroupScratch {
     /// The candidates' leaf runs (leaf-order spans of the tree's points).
     runs: Vec<(u32, u32)>,
@@ -220,6 +221,8 @@ struct GroupScratch {
     run_hi: [Vec<f32>; 3],
     /// Squared distance of one query to each run's box.
     run_gap: Vec<f32>,
+    /// The runs whose box comes within one query's limit.
+    near: Vec<u32>,
     /// Candidates inside one query's bound: (squared distance, leaf-order index).
     /// (Packed by [`pack`]: ordering the words orders the distances.)
     picked: Vec<u64>,
@@ -235,11 +238,27 @@ struct GroupScratch {
     centre: Vec<Neighbour>,
     /// Tree-search buffer (group centre and fallbacks).
     buf: KnnBuffer,
+    /// The leaf admission this CPU runs.
+    admit: LeafAdmit,
 }
 
 impl GroupScratch {
-    fn new(k: usize) -> Self {
-        Self { buf: KnnBuffer::with_capacity(k), nbrs: Vec::with_capacity(k), ..Self::default() }
+    fn new(k: usize, admit: LeafAdmit) -> Self {
+        Self {
+            buf: KnnBuffer::with_capacity(k),
+            nbrs: Vec::with_capacity(k),
+            admit,
+            runs: Vec::new(),
+            run_lo: Default::default(),
+            run_hi: Default::default(),
+            run_gap: Vec::new(),
+            near: Vec::new(),
+            picked: Vec::new(),
+            leaves: Vec::new(),
+            bounds: Vec::new(),
+            offsets: Vec::new(),
+            centre: Vec::new(),
+        }
     }
 
     /// Takes every leaf within `radius` of `q` as the candidates.
@@ -263,10 +282,10 @@ impl GroupScratch {
                 self.run_hi[axis].push(bounds[axis + 3]);
             }
         }
-        // Room for every candidate plus the one slot the branch-free compaction writes past
-        // the end; `select` never shrinks it.
-        if self.picked.len() <= total {
-            self.picked.resize(total + 1, 0);
+        // Room for every candidate plus the slots a leaf admission writes past the end;
+        // `select` never shrinks it.
+        if self.picked.len() < total + ADMIT_SLACK {
+            self.picked.resize(total + ADMIT_SLACK, 0);
         }
     }
 
@@ -278,6 +297,27 @@ impl GroupScratch {
     /// Leaves in `picked` the `k` candidates nearest to `q` (unordered) and returns the
     /// squared k-th distance, provided at least `k` lie within `bound_sq`; `None` otherwise.
     fn select(&mut self, tree: &KnnTree, q: [f32; 3], bound_sq: f32, k: usize) -> Option<f32> {
+        match self.admit {
+            LeafAdmit::Scalar => self.select_on(LeafAdmit::Scalar, tree, q, bound_sq, k),
+            // SAFETY: `LeafAdmit::detect` chose this path only where the CPU has AVX-512F.
+            #[cfg(target_arch = "x86_64")]
+            LeafAdmit::Avx512 => unsafe { self.select_avx512(tree, q, bound_sq, k) },
+        }
+    }
+
+    /// [`Self::select`] compiled for AVX-512F, so that the admission kernels inline into it.
+    ///
+    /// # Safety
+    /// The CPU must support AVX-512F.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,popcnt,bmi1")]
+    unsafe fn select_avx512(&mut self, tree: &KnnTree, q: [f32; 3], bound_sq: f32, k: usize) -> Option<f32> {
+        self.select_on(LeafAdmit::Avx512, tree, q, bound_sq, k)
+    }
+
+    /// [`Self::select`] on the admission path `path`.
+    #[inline(always)]
+    fn select_on(&mut self, path: LeafAdmit, tree: &KnnTree, q: [f32; 3], bound_sq: f32, k: usize) -> Option<f32> {
         if k == 0 {
             return Some(0.0);
         }
@@ -287,18 +327,11 @@ impl GroupScratch {
         let crowd = CROWD * k;
         let mut limit = bound_sq.next_up();
         let mut kept = 0usize;
-        let [lx, ly, lz] = &self.run_lo;
-        let [hx, hy, hz] = &self.run_hi;
-        self.run_gap.clear();
-        self.run_gap.extend(lx.iter().zip(ly).zip(lz).zip(hx.iter().zip(hy).zip(hz)).map(
-            |(((&lx, &ly), &lz), ((&hx, &hy), &hz))| {
-                let gx = (lx - q[0]).max(q[0] - hx).max(0.0);
-                let gy = (ly - q[1]).max(q[1] - hy).max(0.0);
-                let gz = (lz - q[2]).max(q[2] - hz).max(0.0);
-                gx * gx + gy * gy + gz * gz
-            },
-        ));
-        for (&(a, b), &gap) in self.runs.iter().zip(&self.run_gap) {
+        path.near_leaves(&self.run_lo, &self.run_hi, q, limit, &mut self.run_gap, &mut self.near);
+        for &run in &self.near {
+            let (Some(&(a, b)), Some(&gap)) = (self.runs.get(run as usize), self.run_gap.get(run as usize)) else {
+                continue;
+            };
             if gap >= limit {
                 continue;
             }
@@ -307,21 +340,8 @@ impl GroupScratch {
             else {
                 continue;
             };
-            // Distances of the leaf (vectorised), then branch-free compaction: every candidate
-            // is written, only those inside the limit advance the end.
-            let mut dist = [f32::INFINITY; LEAF_SIZE];
-            for (((d, &x), &y), &z) in dist.iter_mut().zip(xs).zip(ys).zip(zs) {
-                let (dx, dy, dz) = (x - q[0], y - q[1], z - q[2]);
-                *d = dx * dx + dy * dy + dz * dz;
-            }
-            let Some(room) = self.picked.get_mut(kept..kept + xs.len() + 1) else { continue };
-            let mut taken = 0usize;
-            for (&d, item) in dist.iter().take(xs.len()).zip(a..) {
-                if let Some(slot) = room.get_mut(taken) {
-                    *slot = pack(d, item);
-                }
-                taken += usize::from(d < limit);
-            }
+            let Some(room) = self.picked.get_mut(kept..kept + ADMIT_SLACK) else { continue };
+            let taken = path.admit([xs, ys, zs], a, q, limit, room);
             kept += taken;
             if kept >= crowd {
                 limit = keep_nearest(&mut self.picked, kept, k);
@@ -368,19 +388,6 @@ fn keep_nearest(picked: &mut [u64], kept: usize, k: usize) -> f32 {
 /// Up to this many candidates beyond k are dropped one farthest at a time instead of by a
 /// selection.
 const FEW_EXTRA: usize = 6;
-
-/// A candidate as one integer word: the squared distance's bits above the leaf-order index.
-/// Distances are non-negative, so their bit patterns order like the values.
-#[inline]
-fn pack(distance_sq: f32, item: u32) -> u64 {
-    (u64::from(distance_sq.to_bits()) << 32) | u64::from(item)
-}
-
-/// The (squared distance, leaf-order index) of a [`pack`]ed candidate.
-#[inline]
-fn unpack(word: u64) -> (f32, u32) {
-    (f32::from_bits((word >> 32) as u32), word as u32)
-}
 
 impl KnnTree {
     /// Builds the tree over the finite points of `positions` (in parallel for large inputs).
@@ -484,6 +491,15 @@ impl KnnTree {
         T: Clone + Send + Sync,
         F: Fn(usize, &[Neighbour]) -> T + Sync,
     {
+        self.map_all_on(LeafAdmit::detect(), k, missing, f)
+    }
+
+    /// [`Self::map_all`] with the candidate admission `admit`.
+    fn map_all_on<T, F>(&self, admit: LeafAdmit, k: usize, missing: T, f: F) -> Vec<T>
+    where
+        T: Clone + Send + Sync,
+        F: Fn(usize, &[Neighbour]) -> T + Sync,
+    {
         let mut groups = Vec::new();
         if let Some(range) = self.collect_groups(0, &mut groups) {
             groups.push(range);
@@ -498,7 +514,7 @@ impl KnnTree {
             rest = tail;
         }
         jobs.into_par_iter().with_min_len(QUERY_CHUNK / GROUP_POINTS).for_each_init(
-            || GroupScratch::new(k),
+            || GroupScratch::new(k, admit),
             |scratch, (start, slots)| self.answer_group(start, slots, k, scratch, &f),
         );
         let mut out = vec![missing; self.input_len];
@@ -560,6 +576,7 @@ impl KnnTree {
         // queries near q0; a query far from q0 joins in only once an answered neighbour has
         // tightened its bound enough.
         let widen = |r: f32| r * (1.0 + 1e-4) + 1e-6;
+        let shrink = |r: f32| r * (1.0 - 1e-4) - 1e-6;
         s.offsets.clear();
         s.offsets.extend(gx.iter().zip(gy).zip(gz).map(|((&x, &y), &z)| distance([x, y, z], q0)));
         s.bounds.clear();
@@ -583,18 +600,22 @@ impl KnnTree {
                 continue;
             }
             let bound = s.bounds.get(jj).copied().unwrap_or(f32::INFINITY);
-            let covered = bound + s.offsets.get(jj).copied().unwrap_or(f32::INFINITY) <= reach;
+            let offset = s.offsets.get(jj).copied().unwrap_or(f32::INFINITY);
+            // The gathered leaves hold every point within `reach - offset` of this query: the
+            // limit is its bound where that ball fits inside, else the ball that does (exact
+            // too when k candidates fall inside it).
+            let limit = if bound + offset <= reach { bound } else { shrink(reach - offset) };
             s.nbrs.clear();
             // First try a tight guess (neighbouring points have similar k-th distances), then
-            // the safe bound: any limit inside the covered ball gives the exact answer as soon
+            // the limit: any limit inside the covered ball gives the exact answer as soon
             // as k candidates fall within it.
             let guess = widen(last_r * OPTIMISM);
-            let found = if !(filled && covered) {
+            let found = if !(filled && limit > 0.0) {
                 None
-            } else if guess < bound {
-                s.select(self, q, guess * guess, k).or_else(|| s.select(self, q, bound * bound, k))
+            } else if guess < limit {
+                s.select(self, q, guess * guess, k).or_else(|| s.select(self, q, limit * limit, k))
             } else {
-                s.select(self, q, bound * bound, k)
+                s.select(self, q, limit * limit, k)
             };
             let kth_sq = if let Some(kth_sq) = found {
                 s.nbrs.extend(s.picked.get(..k).unwrap_or(&[]).iter().map(|&p| {
@@ -653,22 +674,21 @@ impl KnnTree {
         }
     }
 
-    /// Offers the points of leaf `n` to the buffer.
-    #[inline]
-    fn scan_leaf<B: Candidates>(&self, n: Node, q: [f32; 3], buf: &mut B) {
+    /// Offers the points of leaf `n` to the buffer (those below its bound, in leaf order).
+    #[inline(always)]
+    fn scan_leaf<B: Candidates>(&self, path: LeafAdmit, n: Node, q: [f32; 3], buf: &mut B) {
         let (start, end) = (n.left as usize, n.right as usize);
         let (Some(xs), Some(ys), Some(zs)) =
             (self.xs.get(start..end), self.ys.get(start..end), self.zs.get(start..end))
         else {
             return;
         };
-        let mut dist = [f32::INFINITY; LEAF_SIZE];
-        for (((d, &x), &y), &z) in dist.iter_mut().zip(xs).zip(ys).zip(zs) {
-            let (dx, dy, dz) = (x - q[0], y - q[1], z - q[2]);
-            *d = dx * dx + dy * dy + dz * dz;
-        }
         let mut worst = buf.worst();
-        for (j, &d) in dist.iter().enumerate() {
+        let (dist, mut below) = path.leaf_below(xs, ys, zs, q, worst);
+        while below != 0 {
+            let j = below.trailing_zeros() as usize;
+            below &= below - 1;
+            let d = dist.get(j).copied().unwrap_or(f32::INFINITY);
             if d < worst {
                 buf.insert(d, (start + j) as u32);
                 worst = buf.worst();
@@ -679,6 +699,42 @@ impl KnnTree {
     /// Depth-first search below `node` (at squared distance `min_dist` from the query, with
     /// per-axis `offsets` to the cell), nearer child first, with an explicit stack.
     fn search_from<B: Candidates>(&self, node: u32, q: [f32; 3], min_dist: f32, offsets: [f32; 3], buf: &mut B) {
+        match LeafAdmit::detect() {
+            LeafAdmit::Scalar => self.search_on(LeafAdmit::Scalar, node, q, min_dist, offsets, buf),
+            // SAFETY: `LeafAdmit::detect` chose this path only where the CPU has AVX-512F.
+            #[cfg(target_arch = "x86_64")]
+            LeafAdmit::Avx512 => unsafe { self.search_avx512(node, q, min_dist, offsets, buf) },
+        }
+    }
+
+    /// [`Self::search_from`] compiled for AVX-512F, so that the leaf scans inline into it.
+    ///
+    /// # Safety
+    /// The CPU must support AVX-512F.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,popcnt,bmi1")]
+    unsafe fn search_avx512<B: Candidates>(
+        &self,
+        node: u32,
+        q: [f32; 3],
+        min_dist: f32,
+        offsets: [f32; 3],
+        buf: &mut B,
+    ) {
+        self.search_on(LeafAdmit::Avx512, node, q, min_dist, offsets, buf);
+    }
+
+    /// [`Self::search_from`] on the leaf-scan path `path`.
+    #[inline(always)]
+    fn search_on<B: Candidates>(
+        &self,
+        path: LeafAdmit,
+        node: u32,
+        q: [f32; 3],
+        min_dist: f32,
+        offsets: [f32; 3],
+        buf: &mut B,
+    ) {
         const STACK: usize = 48;
         let mut stack = [(0u32, 0.0f32, [0.0f32; 3]); STACK];
         let mut depth = 0usize;
@@ -687,7 +743,7 @@ impl KnnTree {
             // Descend to a leaf, deferring the far children.
             while let Some(&n) = self.nodes.get(node as usize) {
                 if n.axis == LEAF {
-                    self.scan_leaf(n, q, buf);
+                    self.scan_leaf(path, n, q, buf);
                     break;
                 }
                 let (near, (far, far_dist, far_offsets)) = n.sides(q, min_dist, offsets);
@@ -847,6 +903,26 @@ mod tests {
     }
 
     #[test]
+    fn every_leaf_scan_path_searches_like_the_scalar_one() {
+        let points = cloud(20_000, 41);
+        let tree = KnnTree::build(&points).unwrap();
+        let (mut scalar, mut fast) = (KnnBuffer::default(), KnnBuffer::default());
+        for (qi, q) in cloud(300, 42).iter().enumerate() {
+            let k = 1 + qi % 24;
+            let q = [q.x, q.y, q.z];
+            for (buf, path) in [(&mut scalar, LeafAdmit::Scalar), (&mut fast, LeafAdmit::detect())] {
+                buf.reset(k);
+                tree.search_on(path, 0, q, 0.0, [0.0; 3], buf);
+            }
+            assert_eq!((&scalar.dist, &scalar.item), (&fast.dist, &fast.item), "query {qi} k {k}");
+            let mut one = [NearestOne { distance_sq: f32::INFINITY, item: u32::MAX }; 2];
+            tree.search_on(LeafAdmit::Scalar, 0, q, 0.0, [0.0; 3], &mut one[0]);
+            tree.search_on(LeafAdmit::detect(), 0, q, 0.0, [0.0; 3], &mut one[1]);
+            assert_eq!((one[0].distance_sq, one[0].item), (one[1].distance_sq, one[1].item), "query {qi}");
+        }
+    }
+
+    #[test]
     fn map_all_returns_input_order_and_marks_missing_points() {
         let mut points = cloud(3_000, 9);
         points[10] = Point3::new(0.0, f32::INFINITY, 0.0);
@@ -880,7 +956,10 @@ mod tests {
         points.extend((0..20).map(|i| Point3::new(40.0 + i as f32 * 7.0, -30.0, i as f32)));
         points[3] = Point3::new(f32::NAN, 0.0, 0.0);
         let tree = KnnTree::build(&points).unwrap();
-        for k in [1usize, 3, 20, 64] {
+        for k in [1usize, 3, 10, 20, 64] {
+            // Both admission paths hand over the same neighbours in the same order.
+            let lists = |admit| tree.map_all_on(admit, k, Vec::new(), |_, nbrs| nbrs.to_vec());
+            assert_eq!(lists(LeafAdmit::Scalar), lists(LeafAdmit::detect()), "k {k}");
             let got = tree.map_all(k, Vec::new(), |i, nbrs| {
                 assert!(nbrs.iter().all(|nb| (points[nb.index] - points[i]).norm_squared() == nb.distance_sq_m2));
                 let mut d: Vec<f32> = nbrs.iter().map(|nb| nb.distance_sq_m2).collect();

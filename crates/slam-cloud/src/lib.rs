@@ -6,6 +6,7 @@ pub mod eigen3;
 pub mod error;
 pub mod from_image;
 pub mod io;
+mod knn_admit;
 pub mod knn_tree;
 pub mod neighbours;
 pub mod normals;
