@@ -491,11 +491,30 @@ impl KnnTree {
         T: Clone + Send + Sync,
         F: Fn(usize, &[Neighbour]) -> T + Sync,
     {
-        self.map_all_on(LeafAdmit::detect(), k, missing, f)
+        let in_leaf_order = self.map_all_on(LeafAdmit::detect(), k, missing.clone(), f);
+        let mut out = vec![missing; self.input_len];
+        for (value, &i) in in_leaf_order.into_iter().zip(&self.original) {
+            if let Some(slot) = out.get_mut(i as usize) {
+                *slot = value;
+            }
+        }
+        out
     }
 
-    /// [`Self::map_all`] with the candidate admission `admit`.
-    fn map_all_on<T, F>(&self, admit: LeafAdmit, k: usize, missing: T, f: F) -> Vec<T>
+    /// [`Self::map_all`] with the results in the tree's leaf order: entry `j` belongs to
+    /// input point `self.leaf_order()[j]`, and points left out of the tree have none. A caller
+    /// that scatters the results into arrays of its own saves the reordering copy. `fill`
+    /// only initialises the output (every entry is overwritten).
+    pub fn map_all_in_leaf_order<T, F>(&self, k: usize, fill: T, f: F) -> Vec<T>
+    where
+        T: Clone + Send + Sync,
+        F: Fn(usize, &[Neighbour]) -> T + Sync,
+    {
+        self.map_all_on(LeafAdmit::detect(), k, fill, f)
+    }
+
+    /// [`Self::map_all_in_leaf_order`] with the candidate admission `admit`.
+    fn map_all_on<T, F>(&self, admit: LeafAdmit, k: usize, fill: T, f: F) -> Vec<T>
     where
         T: Clone + Send + Sync,
         F: Fn(usize, &[Neighbour]) -> T + Sync,
@@ -505,7 +524,7 @@ impl KnnTree {
             groups.push(range);
         }
         groups.sort_unstable_by_key(|g| g.0);
-        let mut in_leaf_order = vec![missing.clone(); self.len()];
+        let mut in_leaf_order = vec![fill; self.len()];
         let mut jobs = Vec::with_capacity(groups.len());
         let mut rest = &mut in_leaf_order[..];
         for &(start, end) in &groups {
@@ -517,13 +536,7 @@ impl KnnTree {
             || GroupScratch::new(k, admit),
             |scratch, (start, slots)| self.answer_group(start, slots, k, scratch, &f),
         );
-        let mut out = vec![missing; self.input_len];
-        for (value, &i) in in_leaf_order.into_iter().zip(&self.original) {
-            if let Some(slot) = out.get_mut(i as usize) {
-                *slot = value;
-            }
-        }
-        out
+        in_leaf_order
     }
 
     /// Splits the subtree below `node` into query groups of at most [`GROUP_POINTS`] points
@@ -959,7 +972,12 @@ mod tests {
         for k in [1usize, 3, 10, 20, 64] {
             // Both admission paths hand over the same neighbours in the same order.
             let lists = |admit| tree.map_all_on(admit, k, Vec::new(), |_, nbrs| nbrs.to_vec());
-            assert_eq!(lists(LeafAdmit::Scalar), lists(LeafAdmit::detect()), "k {k}");
+            let in_leaf_order = lists(LeafAdmit::Scalar);
+            assert_eq!(in_leaf_order, lists(LeafAdmit::detect()), "k {k}");
+            let in_input_order = tree.map_all(k, Vec::new(), |_, nbrs| nbrs.to_vec());
+            for (list, &i) in in_leaf_order.iter().zip(tree.leaf_order()) {
+                assert_eq!(*list, in_input_order[i as usize], "k {k} point {i}");
+            }
             let got = tree.map_all(k, Vec::new(), |i, nbrs| {
                 assert!(nbrs.iter().all(|nb| (points[nb.index] - points[i]).norm_squared() == nb.distance_sq_m2));
                 let mut d: Vec<f32> = nbrs.iter().map(|nb| nb.distance_sq_m2).collect();

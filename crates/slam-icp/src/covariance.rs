@@ -31,14 +31,30 @@ pub fn knn_covariances_and_neighbourhoods(
     let covariance = |nbrs: &[slam_cloud::Neighbour]| {
         slam_cloud::normals::neighbourhood_stats(points, nbrs).map_or(Matrix3::identity(), |(_, c)| c.cast::<f32>())
     };
+    // Results in the tree's leaf order, scattered straight into the per-point arrays (no
+    // reordered copy of the combined results, no unzip).
+    let mut covs = vec![Matrix3::identity(); points.len()];
     if !lists || k > MAX_LISTED {
-        return (knn.map_all(k, Matrix3::identity(), |_, nbrs| covariance(nbrs)), None);
+        let found = knn.map_all_in_leaf_order(k, Matrix3::identity(), |_, nbrs| covariance(nbrs));
+        for (cov, &i) in found.into_iter().zip(knn.leaf_order()) {
+            if let Some(slot) = covs.get_mut(i as usize) {
+                *slot = cov;
+            }
+        }
+        return (covs, None);
     }
-    let both = knn.map_all(k, (Matrix3::identity(), (0.0f32, [u32::MAX; MAX_LISTED])), |_, nbrs| {
+    let found = knn.map_all_in_leaf_order(k, (Matrix3::identity(), (0.0f32, [u32::MAX; MAX_LISTED])), |_, nbrs| {
         (covariance(nbrs), listed(nbrs, k))
     });
-    let (covs, lists): (Vec<_>, Vec<_>) = both.into_iter().unzip();
-    (covs, Some(Neighbourhoods::collect(k, points.len(), lists, Some(knn))))
+    let mut hoods = Neighbourhoods::unlisted(k, points.len());
+    for ((cov, list), &i) in found.into_iter().zip(knn.leaf_order()) {
+        if let Some(slot) = covs.get_mut(i as usize) {
+            *slot = cov;
+        }
+        hoods.set(i as usize, list);
+    }
+    hoods.tree = Some(knn);
+    (covs, Some(hoods))
 }
 
 /// Regularised covariance `V diag(1, 1, eps) V^T = I - (1 - eps) n n^T` and unit normal `n`

@@ -60,23 +60,30 @@ impl Neighbourhoods {
             return None;
         }
         let knn = slam_cloud::KnnTree::build(points).ok()?;
-        let lists = knn.map_all(k, (0.0f32, [u32::MAX; MAX_LISTED]), |_, nbrs| listed(nbrs, k));
-        Some(Self::collect(k, points.len(), lists, Some(knn)))
+        let lists = knn.map_all_in_leaf_order(k, (0.0f32, [u32::MAX; MAX_LISTED]), |_, nbrs| listed(nbrs, k));
+        let mut hoods = Self::unlisted(k, points.len());
+        for (list, &i) in lists.into_iter().zip(knn.leaf_order()) {
+            hoods.set(i as usize, list);
+        }
+        hoods.tree = Some(knn);
+        Some(hoods)
     }
 
-    /// Lists from one `(reach, list)` per point, in point order, and the tree they came from.
-    pub(crate) fn collect(
-        k: usize,
-        n: usize,
-        lists: impl IntoIterator<Item = (f32, [u32; MAX_LISTED])>,
-        tree: Option<slam_cloud::KnnTree>,
-    ) -> Self {
-        let mut hoods = Self { k, indices: Vec::with_capacity(n * k), reach_sq: Vec::with_capacity(n), tree };
-        for (reach, list) in lists {
-            hoods.reach_sq.push(reach);
-            hoods.indices.extend_from_slice(&list[..k.min(MAX_LISTED)]);
+    /// Lists for `n` points with none filled in yet (every point unlisted: reach 0, so no walk
+    /// is ever proven from it, and no members) and no tree.
+    pub(crate) fn unlisted(k: usize, n: usize) -> Self {
+        Self { k, indices: vec![u32::MAX; n * k], reach_sq: vec![0.0; n], tree: None }
+    }
+
+    /// Sets point `i`'s `(reach, list)` as [`listed`] gives it (nothing beyond the points).
+    pub(crate) fn set(&mut self, i: usize, (reach, list): (f32, [u32; MAX_LISTED])) {
+        let k = self.k;
+        if let (Some(r), Some(slots), Some(members)) =
+            (self.reach_sq.get_mut(i), self.indices.get_mut(i * k..(i + 1) * k), list.get(..k))
+        {
+            *r = reach;
+            slots.copy_from_slice(members);
         }
-        hoods
     }
 
     /// The nearest of `points` (the cloud the lists were built on) to `query`, found through the
