@@ -68,6 +68,24 @@ impl LeafAdmit {
         }
     }
 
+    /// Moves the `k` smallest of the first `n` words of `words` to its front, in their order
+    /// there, and returns the largest of them (`scratch`: a buffer the scalar path copies the
+    /// words into); `None`, with nothing moved, for `k == 0` or `k > n`. The words must be
+    /// distinct. Every path leaves the same words in the same order.
+    #[inline]
+    pub(crate) fn keep_smallest(self, words: &mut [u64], n: usize, k: usize, scratch: &mut Vec<u64>) -> Option<u64> {
+        if k == 0 || k > n || words.len() < n {
+            return None;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if self == Self::Avx512 && n <= MAX_RANKED && words.len() >= n + ADMIT_SLACK {
+            // SAFETY: `detect` chose this path only where the CPU has AVX-512F; the lengths
+            // were checked above (k <= n; k == n keeps every word).
+            return Some(unsafe { keep_smallest_avx512(words, n, k) });
+        }
+        keep_smallest_scalar(words, n, k, scratch)
+    }
+
     /// Writes the squared gap from `q` to every leaf box (`lo`, `hi`: one array per axis of
     /// the boxes' lower and upper corners) into `gaps`, and the indices of the boxes whose gap
     /// is strictly below `limit`, ascending, into `near` (both cleared first; nothing when the
@@ -123,6 +141,10 @@ impl LeafAdmit {
         }
     }
 }
+
+/// Most words the AVX-512 path of [`LeafAdmit::keep_smallest`] ranks (eight registers of
+/// eight; beyond, it takes the scalar path).
+pub(crate) const MAX_RANKED: usize = 64;
 
 /// A candidate as one integer word: the squared distance's bits above the leaf-order index.
 /// Distances are non-negative, so their bit patterns order like the values.
@@ -284,6 +306,74 @@ unsafe fn leaf_below_avx512(xs: &[f32], ys: &[f32], zs: &[f32], q: [f32; 3], lim
     (dist, u32::from(below))
 }
 
+/// Reference path of [`LeafAdmit::keep_smallest`]: the k-th smallest word from a selection
+/// on a copy, then the words up to it compacted to the front in order.
+fn keep_smallest_scalar(words: &mut [u64], n: usize, k: usize, scratch: &mut Vec<u64>) -> Option<u64> {
+    let front = words.get_mut(..n)?;
+    scratch.clear();
+    scratch.extend_from_slice(front);
+    let kth = *scratch.select_nth_unstable(k.checked_sub(1)?).1;
+    let mut out = 0usize;
+    for i in 0..n {
+        // out <= i: every word is read before a write can reach its slot.
+        let Some(&w) = front.get(i) else { break };
+        if let Some(slot) = front.get_mut(out) {
+            *slot = w;
+        }
+        out += usize::from(w <= kth);
+    }
+    Some(kth)
+}
+
+/// AVX-512F path of [`LeafAdmit::keep_smallest`]: every word's rank (how many words are
+/// smaller) counted against all words at once, then the words of rank below `k` compressed to
+/// the front in order.
+///
+/// # Safety
+/// The CPU must support AVX-512F; `0 < k <= n <= MAX_RANKED` and `words` holds at least
+/// `n + ADMIT_SLACK` words.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,popcnt,bmi1")]
+#[inline]
+unsafe fn keep_smallest_avx512(words: &mut [u64], n: usize, k: usize) -> u64 {
+    use std::arch::x86_64::*;
+    const CHUNKS: usize = MAX_RANKED / 8;
+    let chunks = n.div_ceil(8);
+    let lanes = |c: usize| -> __mmask8 {
+        let left = n.saturating_sub(8 * c);
+        if left >= 8 { u8::MAX } else { (1u8 << left) - 1 }
+    };
+    let ptr = words.as_mut_ptr();
+    let mut values = [_mm512_setzero_si512(); CHUNKS];
+    let mut ranks = [_mm512_setzero_si512(); CHUNKS];
+    for (c, v) in values.iter_mut().enumerate().take(chunks) {
+        // SAFETY: masked loads read only words below n.
+        *v = unsafe { _mm512_maskz_loadu_epi64(lanes(c), ptr.add(8 * c).cast()) };
+    }
+    let one = _mm512_set1_epi64(1);
+    for j in 0..n {
+        // SAFETY: j < n <= words.len().
+        let w = _mm512_set1_epi64(unsafe { *ptr.add(j) } as i64);
+        for c in 0..chunks {
+            let (Some(v), Some(r)) = (values.get(c), ranks.get_mut(c)) else { break };
+            let smaller = _mm512_cmplt_epu64_mask(w, *v);
+            *r = _mm512_mask_add_epi64(*r, smaller, *r, one);
+        }
+    }
+    let below = _mm512_set1_epi64(k as i64);
+    let (mut out, mut largest) = (0usize, 0u64);
+    for c in 0..chunks {
+        let (Some(&v), Some(&r)) = (values.get(c), ranks.get(c)) else { break };
+        let keep = _mm512_mask_cmplt_epu64_mask(lanes(c), r, below);
+        largest = largest.max(_mm512_mask_reduce_max_epu64(keep, v));
+        // SAFETY: out <= k < n and words holds n + ADMIT_SLACK >= out + 8 words; the chunks
+        // were all loaded above, so the stores overwrite nothing still to be read.
+        unsafe { _mm512_storeu_si512(ptr.add(out).cast(), _mm512_maskz_compress_epi64(keep, v)) };
+        out += keep.count_ones() as usize;
+    }
+    largest
+}
+
 /// Reference path: distances of the leaf, then branch-free compaction (every candidate is
 /// written, only those inside the limit advance the end).
 fn admit_scalar(xs: &[f32], ys: &[f32], zs: &[f32], q: [f32; 3], limit: f32, first: u32, out: &mut [u64]) -> usize {
@@ -414,6 +504,36 @@ mod tests {
         let (mut gaps, mut near) = (vec![1.0], vec![1]);
         LeafAdmit::detect().near_leaves(&lo, &hi, [0.0; 3], 1.0, &mut gaps, &mut near);
         assert!(gaps.is_empty() && near.is_empty(), "mismatched arrays give nothing");
+    }
+
+    /// Every path keeps the k smallest words in their order, beyond the ranked sizes too.
+    #[test]
+    fn every_path_keeps_the_smallest_words_in_order() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut scratch = Vec::new();
+        for trial in 0..3000 {
+            let n = 1 + trial % (MAX_RANKED + 8);
+            let k = 1 + trial % n;
+            // Distinct words, some with equal distances (ties broken by the index part).
+            let words: Vec<u64> = (0..n).map(|i| pack(f32::from(rng.random_range(0u8..40)), i as u32 * 7)).collect();
+            let mut sorted = words.clone();
+            sorted.sort_unstable();
+            let kth = sorted[k - 1];
+            let want: Vec<u64> = words.iter().copied().filter(|&w| w <= kth).collect();
+            for path in [LeafAdmit::Scalar, LeafAdmit::detect()] {
+                let mut got = words.clone();
+                got.resize(n + ADMIT_SLACK, 0);
+                assert_eq!(path.keep_smallest(&mut got, n, k, &mut scratch), Some(kth), "{path:?} n {n} k {k}");
+                assert_eq!(got[..k], want[..], "{path:?} n {n} k {k}");
+            }
+        }
+        let mut words = vec![1u64, 2, 3];
+        for path in [LeafAdmit::Scalar, LeafAdmit::detect()] {
+            assert_eq!(path.keep_smallest(&mut words, 3, 1, &mut scratch), Some(1), "no slack: the scalar path");
+            assert_eq!(path.keep_smallest(&mut words, 3, 0, &mut scratch), None);
+            assert_eq!(path.keep_smallest(&mut words, 3, 4, &mut scratch), None);
+            assert_eq!(path.keep_smallest(&mut words, 4, 2, &mut scratch), None, "fewer words than n");
+        }
     }
 
     #[test]

@@ -226,6 +226,8 @@ struct GroupScratch {
     /// Candidates inside one query's bound: (squared distance, leaf-order index).
     /// (Packed by [`pack`]: ordering the words orders the distances.)
     picked: Vec<u64>,
+    /// Scratch copy of the picked candidates for the selection of the k nearest.
+    ranked: Vec<u64>,
     /// The leaf nodes near the group.
     leaves: Vec<u32>,
     /// Bound on the k-th neighbour distance of each query in the group, metres.
@@ -254,6 +256,7 @@ impl GroupScratch {
             run_gap: Vec::new(),
             near: Vec::new(),
             picked: Vec::new(),
+            ranked: Vec::new(),
             leaves: Vec::new(),
             bounds: Vec::new(),
             offsets: Vec::new(),
@@ -344,7 +347,7 @@ impl GroupScratch {
             let taken = path.admit([xs, ys, zs], a, q, limit, room);
             kept += taken;
             if kept >= crowd {
-                limit = keep_nearest(&mut self.picked, kept, k);
+                limit = keep_nearest(path, &mut self.picked, &mut self.ranked, kept, k);
                 kept = k;
             }
         }
@@ -352,7 +355,7 @@ impl GroupScratch {
             return None;
         }
         let kth = if kept > k {
-            keep_nearest(&mut self.picked, kept, k)
+            keep_nearest(path, &mut self.picked, &mut self.ranked, kept, k)
         } else {
             self.nearest(k).iter().map(|&p| unpack(p).0).fold(0.0, f32::max)
         };
@@ -360,34 +363,12 @@ impl GroupScratch {
     }
 }
 
-/// Moves the `k` nearest of the first `kept` candidates to the front and returns the k-th
-/// squared distance.
-fn keep_nearest(picked: &mut [u64], kept: usize, k: usize) -> f32 {
-    let Some(front) = picked.get_mut(..kept) else { return f32::INFINITY };
-    if k == 0 || k > front.len() {
-        return f32::INFINITY;
-    }
-    if front.len() - k <= FEW_EXTRA {
-        // Barely more than k (the usual case with a tight limit): drop the farthest few.
-        let mut len = front.len();
-        while len > k {
-            let Some(tail) = front.get(len - 1).copied() else { break };
-            let far =
-                front.iter().take(len).enumerate().fold((0, 0u64), |m, (i, &w)| if w > m.1 { (i, w) } else { m }).0;
-            if let Some(slot) = front.get_mut(far) {
-                *slot = tail;
-            }
-            len -= 1;
-        }
-        return unpack(front.iter().take(k).copied().max().unwrap_or(0)).0;
-    }
-    let (_, kth, _) = front.select_nth_unstable(k - 1);
-    unpack(*kth).0
+/// Moves the `k` nearest of the first `kept` candidates to the front, in their order there,
+/// and returns the k-th squared distance (infinite when fewer than `k` are kept).
+#[inline(always)]
+fn keep_nearest(path: LeafAdmit, picked: &mut [u64], scratch: &mut Vec<u64>, kept: usize, k: usize) -> f32 {
+    path.keep_smallest(picked, kept, k, scratch).map_or(f32::INFINITY, |kth| unpack(kth).0)
 }
-
-/// Up to this many candidates beyond k are dropped one farthest at a time instead of by a
-/// selection.
-const FEW_EXTRA: usize = 6;
 
 impl KnnTree {
     /// Builds the tree over the finite points of `positions` (in parallel for large inputs).
