@@ -86,6 +86,25 @@ impl LeafAdmit {
         keep_smallest_scalar(words, n, k, scratch)
     }
 
+    /// Lowers each `bounds[j]` to `widen(r + |p_j - q|)` where that is smaller (`widen(x) = x
+    /// (1 + 1e-4) + 1e-6`, the whole-cloud search's rounding margin), for the points `p_j`
+    /// (coordinate arrays `[xs, ys, zs]`): an answered query's k-th distance `r` bounds the later
+    /// queries of its group (nothing when the lengths differ).
+    #[inline]
+    pub(crate) fn tighten_bounds(self, bounds: &mut [f32], [xs, ys, zs]: [&[f32]; 3], q: [f32; 3], r: f32) {
+        let n = bounds.len();
+        if xs.len() != n || ys.len() != n || zs.len() != n {
+            return;
+        }
+        match self {
+            Self::Scalar => tighten_bounds_scalar(bounds, [xs, ys, zs], q, r),
+            // SAFETY: `detect` chose this path only where the CPU has AVX-512F, and the
+            // lengths were checked above.
+            #[cfg(target_arch = "x86_64")]
+            Self::Avx512 => unsafe { tighten_bounds_avx512(bounds, [xs, ys, zs], q, r) },
+        }
+    }
+
     /// Writes the squared gap from `q` to every leaf box (`lo`, `hi`: one array per axis of
     /// the boxes' lower and upper corners) into `gaps`, and the indices of the boxes whose gap
     /// is strictly below `limit`, ascending, into `near` (both cleared first; nothing when the
@@ -166,6 +185,46 @@ fn box_gap(lo: [f32; 3], hi: [f32; 3], q: [f32; 3]) -> f32 {
     let gy = (lo[1] - q[1]).max(q[1] - hi[1]).max(0.0);
     let gz = (lo[2] - q[2]).max(q[2] - hi[2]).max(0.0);
     gx * gx + gy * gy + gz * gz
+}
+
+/// Reference path of [`LeafAdmit::tighten_bounds`] (lengths checked by the caller).
+fn tighten_bounds_scalar(bounds: &mut [f32], [xs, ys, zs]: [&[f32]; 3], q: [f32; 3], r: f32) {
+    for (((b, &x), &y), &z) in bounds.iter_mut().zip(xs).zip(ys).zip(zs) {
+        let (dx, dy, dz) = (x - q[0], y - q[1], z - q[2]);
+        let reach = r + (dx * dx + dy * dy + dz * dz).sqrt();
+        *b = b.min(reach * (1.0 + 1e-4) + 1e-6);
+    }
+}
+
+/// AVX-512F path of [`LeafAdmit::tighten_bounds`]: 16 points per step, the same operations
+/// in the same order (square roots are correctly rounded in both).
+///
+/// # Safety
+/// The CPU must support AVX-512F; the four slices have the same length.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,popcnt,bmi1")]
+#[inline]
+unsafe fn tighten_bounds_avx512(bounds: &mut [f32], [xs, ys, zs]: [&[f32]; 3], q: [f32; 3], r: f32) {
+    use std::arch::x86_64::*;
+    let n = bounds.len();
+    let (qx, qy, qz) = (_mm512_set1_ps(q[0]), _mm512_set1_ps(q[1]), _mm512_set1_ps(q[2]));
+    let (rv, scale, margin) = (_mm512_set1_ps(r), _mm512_set1_ps(1.0 + 1e-4), _mm512_set1_ps(1e-6));
+    for base in (0..n).step_by(16) {
+        let left = n - base;
+        let lanes: __mmask16 = if left >= 16 { u16::MAX } else { (1u16 << left) - 1 };
+        // SAFETY: masked loads and stores touch only lanes base..n of slices of length n.
+        unsafe {
+            let dx = _mm512_sub_ps(_mm512_maskz_loadu_ps(lanes, xs.as_ptr().add(base)), qx);
+            let dy = _mm512_sub_ps(_mm512_maskz_loadu_ps(lanes, ys.as_ptr().add(base)), qy);
+            let dz = _mm512_sub_ps(_mm512_maskz_loadu_ps(lanes, zs.as_ptr().add(base)), qz);
+            let d2 = _mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy)), _mm512_mul_ps(dz, dz));
+            let reach = _mm512_add_ps(rv, _mm512_sqrt_ps(d2));
+            let widened = _mm512_add_ps(_mm512_mul_ps(reach, scale), margin);
+            let b = bounds.as_mut_ptr().add(base);
+            let old = _mm512_maskz_loadu_ps(lanes, b);
+            _mm512_mask_storeu_ps(b, lanes, _mm512_min_ps(old, widened));
+        }
+    }
 }
 
 /// Reference path of [`LeafAdmit::near_leaves`] (lengths checked by the caller).
@@ -534,6 +593,30 @@ mod tests {
             assert_eq!(path.keep_smallest(&mut words, 3, 4, &mut scratch), None);
             assert_eq!(path.keep_smallest(&mut words, 4, 2, &mut scratch), None, "fewer words than n");
         }
+    }
+
+    /// Every path tightens the bounds exactly as the scalar one, infinite bounds included.
+    #[test]
+    fn every_path_tightens_the_bounds_the_scalar_path_tightens() {
+        let mut rng = ChaCha8Rng::seed_from_u64(13);
+        for trial in 0..500 {
+            let n = trial % 40;
+            let mut coords = || -> Vec<f32> { (0..n).map(|_| rng.random_range(-3.0..3.0)).collect() };
+            let (xs, ys, zs) = (coords(), coords(), coords());
+            let bounds: Vec<f32> =
+                (0..n).map(|j| if j % 5 == 0 { f32::INFINITY } else { rng.random_range(0.0..6.0) }).collect();
+            let q = [rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0)];
+            let r = rng.random_range(0.0..1.0);
+            let mut want = bounds.clone();
+            LeafAdmit::Scalar.tighten_bounds(&mut want, [&xs, &ys, &zs], q, r);
+            let mut got = bounds.clone();
+            LeafAdmit::detect().tighten_bounds(&mut got, [&xs, &ys, &zs], q, r);
+            assert_eq!(got, want, "n {n}");
+            assert!(want.iter().zip(&bounds).all(|(w, b)| w <= b));
+        }
+        let mut bounds = vec![1.0f32; 3];
+        LeafAdmit::detect().tighten_bounds(&mut bounds, [&[0.0; 2], &[0.0; 3], &[0.0; 3]], [0.0; 3], 0.0);
+        assert_eq!(bounds, [1.0; 3], "mismatched lengths leave the bounds");
     }
 
     #[test]

@@ -632,9 +632,7 @@ impl KnnTree {
             if let (Some(bs), Some(xs), Some(ys), Some(zs)) =
                 (s.bounds.get_mut(later.clone()), gx.get(later.clone()), gy.get(later.clone()), gz.get(later))
             {
-                for (((b, &x), &y), &z) in bs.iter_mut().zip(xs).zip(ys).zip(zs) {
-                    *b = b.min(widen(r + distance([x, y, z], q)));
-                }
+                s.admit.tighten_bounds(bs, [xs, ys, zs], q, r);
             }
             *slot = f(self.input_index(j as u32), &s.nbrs);
         }
