@@ -108,11 +108,47 @@ fn morton_sorted(cloud: &PointCloud, cell_m: f32) -> PointCloud {
         min = min.inf(p);
     }
     let inv = 1.0 / cell_m.max(1e-6);
-    let mut keyed: Vec<(u64, usize)> =
+    let keyed: Vec<(u64, usize)> =
         cloud.positions.iter().enumerate().map(|(i, p)| (morton_key(p, &min, inv), i)).collect();
-    keyed.sort_unstable();
-    let keep: Vec<usize> = keyed.into_iter().map(|(_, i)| i).collect();
+    let keep: Vec<usize> = radix_sorted(keyed).into_iter().map(|(_, i)| i).collect();
     select(cloud, &keep)
+}
+
+/// Bits of the key one pass of [`radix_sorted`] sorts on.
+const RADIX_BITS: u32 = 11;
+
+/// `(key, index)` pairs sorted by key, stably: a least-significant-digit radix sort over the
+/// key bits in use (Morton keys of a cloud use a few tens). Pairs given in ascending index
+/// order come out as `sort_unstable` orders them (by key, then index), in a few linear passes.
+fn radix_sorted(pairs: Vec<(u64, usize)>) -> Vec<(u64, usize)> {
+    let used_bits = 64 - pairs.iter().fold(0u64, |m, p| m.max(p.0)).leading_zeros();
+    let mut from = pairs;
+    let mut to = vec![(0u64, 0usize); from.len()];
+    let mut shift = 0;
+    while shift < used_bits {
+        let digit = |key: u64| ((key >> shift) & ((1 << RADIX_BITS) - 1)) as usize;
+        let mut start = [0usize; 1 << RADIX_BITS];
+        for &(key, _) in &from {
+            if let Some(count) = start.get_mut(digit(key)) {
+                *count += 1;
+            }
+        }
+        let mut next = 0;
+        for slot in &mut start {
+            (*slot, next) = (next, next + *slot);
+        }
+        for &pair in &from {
+            if let Some(at) = start.get_mut(digit(pair.0)) {
+                if let Some(out) = to.get_mut(*at) {
+                    *out = pair;
+                }
+                *at += 1;
+            }
+        }
+        std::mem::swap(&mut from, &mut to);
+        shift += RADIX_BITS;
+    }
+    from
 }
 
 fn downsample(cloud: &PointCloud, voxel_m: f32) -> Result<PointCloud> {
@@ -279,5 +315,26 @@ impl PreparedCloud {
     /// Whether the finest level is empty (never true for a prepared cloud).
     pub fn is_empty(&self) -> bool {
         self.finest().points.is_empty()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_radix_sort_orders_pairs_as_sort_unstable_does() {
+        let mut state = 12345u64;
+        for (n, bits) in [(0usize, 8u32), (1, 8), (5000, 20), (3000, 63), (777, 1)] {
+            let pairs: Vec<(u64, usize)> = (0..n)
+                .map(|i| {
+                    state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    ((state >> 1) >> (63 - bits), i)
+                })
+                .collect();
+            let mut want = pairs.clone();
+            want.sort_unstable();
+            assert_eq!(radix_sorted(pairs), want, "n {n} bits {bits}");
+        }
     }
 }
