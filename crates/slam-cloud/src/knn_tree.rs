@@ -330,9 +330,19 @@ impl GroupScratch {
         let crowd = CROWD * k;
         let mut limit = bound_sq.next_up();
         let mut kept = 0usize;
-        path.near_leaves(&self.run_lo, &self.run_hi, q, limit, &mut self.run_gap, &mut self.near);
-        for &run in &self.near {
-            let (Some(&(a, b)), Some(&gap)) = (self.runs.get(run as usize), self.run_gap.get(run as usize)) else {
+        // Vector paths list the near leaves; the scalar one visits all (the branch folds away
+        // in each path's copy of this function).
+        let listed = path != LeafAdmit::Scalar;
+        if listed {
+            path.near_leaves(&self.run_lo, &self.run_hi, q, limit, &mut self.run_gap, &mut self.near);
+        } else {
+            self.run_gap.clear();
+            crate::knn_admit::leaf_gaps(&self.run_lo, &self.run_hi, q, &mut self.run_gap);
+        }
+        let visits = if listed { self.near.len() } else { self.runs.len() };
+        for visit in 0..visits {
+            let run = if listed { self.near.get(visit).map_or(usize::MAX, |&r| r as usize) } else { visit };
+            let (Some(&(a, b)), Some(&gap)) = (self.runs.get(run), self.run_gap.get(run)) else {
                 continue;
             };
             if gap >= limit {
@@ -676,6 +686,17 @@ impl KnnTree {
             return;
         };
         let mut worst = buf.worst();
+        if path == LeafAdmit::Scalar {
+            // The portable loop offers every point in turn (a mask and its bit loop cost more
+            // than they save without vector compares).
+            for (j, d) in crate::knn_admit::leaf_distances(xs, ys, zs, q).into_iter().enumerate().take(xs.len()) {
+                if d < worst {
+                    buf.insert(d, (start + j) as u32);
+                    worst = buf.worst();
+                }
+            }
+            return;
+        }
         let (dist, mut below) = path.leaf_below(xs, ys, zs, q, worst);
         while below != 0 {
             let j = below.trailing_zeros() as usize;
@@ -902,15 +923,18 @@ mod tests {
         for (qi, q) in cloud(300, 42).iter().enumerate() {
             let k = 1 + qi % 24;
             let q = [q.x, q.y, q.z];
-            for (buf, path) in [(&mut scalar, LeafAdmit::Scalar), (&mut fast, LeafAdmit::detect())] {
-                buf.reset(k);
-                tree.search_on(path, 0, q, 0.0, [0.0; 3], buf);
-            }
-            assert_eq!((&scalar.dist, &scalar.item), (&fast.dist, &fast.item), "query {qi} k {k}");
+            scalar.reset(k);
+            tree.search_on(LeafAdmit::Scalar, 0, q, 0.0, [0.0; 3], &mut scalar);
             let mut one = [NearestOne { distance_sq: f32::INFINITY, item: u32::MAX }; 2];
             tree.search_on(LeafAdmit::Scalar, 0, q, 0.0, [0.0; 3], &mut one[0]);
-            tree.search_on(LeafAdmit::detect(), 0, q, 0.0, [0.0; 3], &mut one[1]);
-            assert_eq!((one[0].distance_sq, one[0].item), (one[1].distance_sq, one[1].item), "query {qi}");
+            for path in LeafAdmit::available() {
+                fast.reset(k);
+                tree.search_on(path, 0, q, 0.0, [0.0; 3], &mut fast);
+                assert_eq!((&scalar.dist, &scalar.item), (&fast.dist, &fast.item), "{path:?} query {qi} k {k}");
+                one[1] = NearestOne { distance_sq: f32::INFINITY, item: u32::MAX };
+                tree.search_on(path, 0, q, 0.0, [0.0; 3], &mut one[1]);
+                assert_eq!((one[0].distance_sq, one[0].item), (one[1].distance_sq, one[1].item), "{path:?} query {qi}");
+            }
         }
     }
 
@@ -952,7 +976,9 @@ mod tests {
             // Both admission paths hand over the same neighbours in the same order.
             let lists = |admit| tree.map_all_on(admit, k, Vec::new(), |_, nbrs| nbrs.to_vec());
             let in_leaf_order = lists(LeafAdmit::Scalar);
-            assert_eq!(in_leaf_order, lists(LeafAdmit::detect()), "k {k}");
+            for path in LeafAdmit::available() {
+                assert_eq!(in_leaf_order, lists(path), "{path:?} k {k}");
+            }
             let in_input_order = tree.map_all(k, Vec::new(), |_, nbrs| nbrs.to_vec());
             for (list, &i) in in_leaf_order.iter().zip(tree.leaf_order()) {
                 assert_eq!(*list, in_input_order[i as usize], "k {k} point {i}");

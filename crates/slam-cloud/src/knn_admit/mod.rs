@@ -3,11 +3,15 @@
 //! which points of such a leaf lie strictly inside the limit (packed `(distance, index)`
 //! words, in leaf order).
 //!
-//! The scalar path is the reference; the AVX-512 path (chosen at run time) computes the same
-//! products and sums in the same order and compresses the admitted leaves and words in the
-//! same order, so both give identical candidate lists.
+//! The scalar path is the reference; the AVX-512 path (`avx512`, chosen at run time) computes
+//! the same products and sums in the same order and takes the admitted leaves and words in the
+//! same order, so both give identical candidate lists. (An AVX2 port of the same kernels, with
+//! bit-mask loops for the missing compress, measured no faster than the scalar path here.)
 
 use crate::knn_tree::LEAF_SIZE;
+
+#[cfg(target_arch = "x86_64")]
+mod avx512;
 
 /// Slots past the write position that [`LeafAdmit::admit`] may overwrite (every path writes
 /// whole blocks; only the admitted words count).
@@ -39,10 +43,24 @@ impl LeafAdmit {
         Self::Scalar
     }
 
+    /// Every path this CPU runs, the scalar reference first (the tests compare them).
+    #[cfg(test)]
+    pub(crate) fn available() -> Vec<Self> {
+        let mut paths = vec![Self::Scalar];
+        #[cfg(target_arch = "x86_64")]
+        {
+            let extras = std::arch::is_x86_feature_detected!("popcnt") && std::arch::is_x86_feature_detected!("bmi1");
+            if extras && std::arch::is_x86_feature_detected!("avx512f") {
+                paths.push(Self::Avx512);
+            }
+        }
+        paths
+    }
+
     /// The squared distances from `q` of a leaf's points (coordinates `xs`, `ys`, `zs`; at
     /// most [`LEAF_SIZE`], slots past them infinite) and the bit mask of those strictly below
     /// `limit` (bit `j` for point `j`; empty when the three lengths differ).
-    #[inline]
+    #[inline(always)]
     pub(crate) fn leaf_below(
         self,
         xs: &[f32],
@@ -64,7 +82,7 @@ impl LeafAdmit {
             // SAFETY: `detect` chose this path only where the CPU has AVX-512F, and the
             // lengths were checked above.
             #[cfg(target_arch = "x86_64")]
-            Self::Avx512 => unsafe { leaf_below_avx512(xs, ys, zs, q, limit) },
+            Self::Avx512 => unsafe { avx512::leaf_below(xs, ys, zs, q, limit) },
         }
     }
 
@@ -72,7 +90,7 @@ impl LeafAdmit {
     /// there, and returns the largest of them (`scratch`: a buffer the scalar path copies the
     /// words into); `None`, with nothing moved, for `k == 0` or `k > n`. The words must be
     /// distinct. Every path leaves the same words in the same order.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn keep_smallest(self, words: &mut [u64], n: usize, k: usize, scratch: &mut Vec<u64>) -> Option<u64> {
         if k == 0 || k > n || words.len() < n {
             return None;
@@ -81,7 +99,7 @@ impl LeafAdmit {
         if self == Self::Avx512 && n <= MAX_RANKED && words.len() >= n + ADMIT_SLACK {
             // SAFETY: `detect` chose this path only where the CPU has AVX-512F; the lengths
             // were checked above (k <= n; k == n keeps every word).
-            return Some(unsafe { keep_smallest_avx512(words, n, k) });
+            return Some(unsafe { avx512::keep_smallest(words, n, k) });
         }
         keep_smallest_scalar(words, n, k, scratch)
     }
@@ -90,7 +108,7 @@ impl LeafAdmit {
     /// (1 + 1e-4) + 1e-6`, the whole-cloud search's rounding margin), for the points `p_j`
     /// (coordinate arrays `[xs, ys, zs]`): an answered query's k-th distance `r` bounds the later
     /// queries of its group (nothing when the lengths differ).
-    #[inline]
+    #[inline(always)]
     pub(crate) fn tighten_bounds(self, bounds: &mut [f32], [xs, ys, zs]: [&[f32]; 3], q: [f32; 3], r: f32) {
         let n = bounds.len();
         if xs.len() != n || ys.len() != n || zs.len() != n {
@@ -101,7 +119,7 @@ impl LeafAdmit {
             // SAFETY: `detect` chose this path only where the CPU has AVX-512F, and the
             // lengths were checked above.
             #[cfg(target_arch = "x86_64")]
-            Self::Avx512 => unsafe { tighten_bounds_avx512(bounds, [xs, ys, zs], q, r) },
+            Self::Avx512 => unsafe { avx512::tighten_bounds(bounds, [xs, ys, zs], q, r) },
         }
     }
 
@@ -129,7 +147,7 @@ impl LeafAdmit {
             // SAFETY: `detect` chose this path only where the CPU has AVX-512F, and the
             // lengths were checked above.
             #[cfg(target_arch = "x86_64")]
-            Self::Avx512 => unsafe { near_leaves_avx512(lo, hi, q, limit, gaps, near) },
+            Self::Avx512 => unsafe { avx512::near_leaves(lo, hi, q, limit, gaps, near) },
         }
     }
 
@@ -138,7 +156,7 @@ impl LeafAdmit {
     /// distance to `q` is strictly below `limit`, in leaf order, and returns their count.
     /// `out` must hold at least [`ADMIT_SLACK`] words and the leaf at most [`LEAF_SIZE`]
     /// points (otherwise nothing is admitted).
-    #[inline]
+    #[inline(always)]
     pub(crate) fn admit(
         self,
         [xs, ys, zs]: [&[f32]; 3],
@@ -156,10 +174,14 @@ impl LeafAdmit {
             // SAFETY: `detect` chose this path only where the CPU has AVX-512F, and the
             // lengths were checked above.
             #[cfg(target_arch = "x86_64")]
-            Self::Avx512 => unsafe { admit_avx512(xs, ys, zs, q, limit, first, out) },
+            Self::Avx512 => unsafe { avx512::admit(xs, ys, zs, q, limit, first, out) },
         }
     }
 }
+
+/// Up to this many words beyond k, the scalar [`LeafAdmit::keep_smallest`] finds the k-th by
+/// passes for the largest instead of a selection on a copy.
+const FEW_EXTRA: usize = 6;
 
 /// Most words the AVX-512 path of [`LeafAdmit::keep_smallest`] ranks (eight registers of
 /// eight; beyond, it takes the scalar path).
@@ -167,19 +189,19 @@ pub(crate) const MAX_RANKED: usize = 64;
 
 /// A candidate as one integer word: the squared distance's bits above the leaf-order index.
 /// Distances are non-negative, so their bit patterns order like the values.
-#[inline]
+#[inline(always)]
 pub(crate) fn pack(distance_sq: f32, item: u32) -> u64 {
     (u64::from(distance_sq.to_bits()) << 32) | u64::from(item)
 }
 
 /// The (squared distance, leaf-order index) of a [`pack`]ed candidate.
-#[inline]
+#[inline(always)]
 pub(crate) fn unpack(word: u64) -> (f32, u32) {
     (f32::from_bits((word >> 32) as u32), word as u32)
 }
 
 /// Squared gap from `q` to the box `lo..hi` (zero inside).
-#[inline]
+#[inline(always)]
 fn box_gap(lo: [f32; 3], hi: [f32; 3], q: [f32; 3]) -> f32 {
     let gx = (lo[0] - q[0]).max(q[0] - hi[0]).max(0.0);
     let gy = (lo[1] - q[1]).max(q[1] - hi[1]).max(0.0);
@@ -188,6 +210,7 @@ fn box_gap(lo: [f32; 3], hi: [f32; 3], q: [f32; 3]) -> f32 {
 }
 
 /// Reference path of [`LeafAdmit::tighten_bounds`] (lengths checked by the caller).
+#[inline(always)]
 fn tighten_bounds_scalar(bounds: &mut [f32], [xs, ys, zs]: [&[f32]; 3], q: [f32; 3], r: f32) {
     for (((b, &x), &y), &z) in bounds.iter_mut().zip(xs).zip(ys).zip(zs) {
         let (dx, dy, dz) = (x - q[0], y - q[1], z - q[2]);
@@ -196,38 +219,8 @@ fn tighten_bounds_scalar(bounds: &mut [f32], [xs, ys, zs]: [&[f32]; 3], q: [f32;
     }
 }
 
-/// AVX-512F path of [`LeafAdmit::tighten_bounds`]: 16 points per step, the same operations
-/// in the same order (square roots are correctly rounded in both).
-///
-/// # Safety
-/// The CPU must support AVX-512F; the four slices have the same length.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,popcnt,bmi1")]
-#[inline]
-unsafe fn tighten_bounds_avx512(bounds: &mut [f32], [xs, ys, zs]: [&[f32]; 3], q: [f32; 3], r: f32) {
-    use std::arch::x86_64::*;
-    let n = bounds.len();
-    let (qx, qy, qz) = (_mm512_set1_ps(q[0]), _mm512_set1_ps(q[1]), _mm512_set1_ps(q[2]));
-    let (rv, scale, margin) = (_mm512_set1_ps(r), _mm512_set1_ps(1.0 + 1e-4), _mm512_set1_ps(1e-6));
-    for base in (0..n).step_by(16) {
-        let left = n - base;
-        let lanes: __mmask16 = if left >= 16 { u16::MAX } else { (1u16 << left) - 1 };
-        // SAFETY: masked loads and stores touch only lanes base..n of slices of length n.
-        unsafe {
-            let dx = _mm512_sub_ps(_mm512_maskz_loadu_ps(lanes, xs.as_ptr().add(base)), qx);
-            let dy = _mm512_sub_ps(_mm512_maskz_loadu_ps(lanes, ys.as_ptr().add(base)), qy);
-            let dz = _mm512_sub_ps(_mm512_maskz_loadu_ps(lanes, zs.as_ptr().add(base)), qz);
-            let d2 = _mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy)), _mm512_mul_ps(dz, dz));
-            let reach = _mm512_add_ps(rv, _mm512_sqrt_ps(d2));
-            let widened = _mm512_add_ps(_mm512_mul_ps(reach, scale), margin);
-            let b = bounds.as_mut_ptr().add(base);
-            let old = _mm512_maskz_loadu_ps(lanes, b);
-            _mm512_mask_storeu_ps(b, lanes, _mm512_min_ps(old, widened));
-        }
-    }
-}
-
 /// Reference path of [`LeafAdmit::near_leaves`] (lengths checked by the caller).
+#[inline(always)]
 fn near_leaves_scalar(
     lo: &[Vec<f32>; 3],
     hi: &[Vec<f32>; 3],
@@ -236,6 +229,14 @@ fn near_leaves_scalar(
     gaps: &mut Vec<f32>,
     near: &mut Vec<u32>,
 ) {
+    leaf_gaps(lo, hi, q, gaps);
+    near.extend(gaps.iter().zip(0u32..).filter(|&(&g, _)| g < limit).map(|(_, i)| i));
+}
+
+/// Appends the squared gap from `q` to every leaf box to `gaps` (the scalar path's selection
+/// visits every leaf and skips the far ones itself: a list of the near ones costs it more).
+#[inline(always)]
+pub(crate) fn leaf_gaps(lo: &[Vec<f32>; 3], hi: &[Vec<f32>; 3], q: [f32; 3], gaps: &mut Vec<f32>) {
     let [lx, ly, lz] = lo;
     let [hx, hy, hz] = hi;
     gaps.extend(
@@ -245,66 +246,11 @@ fn near_leaves_scalar(
             .zip(hx.iter().zip(hy).zip(hz))
             .map(|(((&lx, &ly), &lz), ((&hx, &hy), &hz))| box_gap([lx, ly, lz], [hx, hy, hz], q)),
     );
-    near.extend(gaps.iter().zip(0u32..).filter(|&(&g, _)| g < limit).map(|(_, i)| i));
-}
-
-/// AVX-512F path of [`LeafAdmit::near_leaves`]: 16 boxes per step, the gaps as in
-/// [`box_gap`], the near indices compressed in order.
-///
-/// # Safety
-/// The CPU must support AVX-512F and the six arrays hold the same count.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,popcnt,bmi1")]
-#[inline]
-unsafe fn near_leaves_avx512(
-    lo: &[Vec<f32>; 3],
-    hi: &[Vec<f32>; 3],
-    q: [f32; 3],
-    limit: f32,
-    gaps: &mut Vec<f32>,
-    near: &mut Vec<u32>,
-) {
-    use std::arch::x86_64::*;
-    let n = lo[0].len();
-    gaps.resize(n, 0.0);
-    near.resize(n + 16, 0);
-    let limit = _mm512_set1_ps(limit);
-    let zero = _mm512_setzero_ps();
-    let iota = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-    let mut count = 0usize;
-    for base in (0..n).step_by(16) {
-        let left = n - base;
-        let lanes: __mmask16 = if left >= 16 { u16::MAX } else { (1u16 << left) - 1 };
-        let mut sum = zero;
-        for axis in 0..3 {
-            // SAFETY: masked loads read only lanes base..n of arrays of length n.
-            let (l, h) = unsafe {
-                (
-                    _mm512_maskz_loadu_ps(lanes, lo[axis].as_ptr().add(base)),
-                    _mm512_maskz_loadu_ps(lanes, hi[axis].as_ptr().add(base)),
-                )
-            };
-            let qa = _mm512_set1_ps(q[axis]);
-            let g = _mm512_max_ps(_mm512_max_ps(_mm512_sub_ps(l, qa), _mm512_sub_ps(qa, h)), zero);
-            let g2 = _mm512_mul_ps(g, g);
-            sum = if axis == 0 { g2 } else { _mm512_add_ps(sum, g2) };
-        }
-        let inside = _mm512_mask_cmp_ps_mask(lanes, sum, limit, _CMP_LT_OQ);
-        let indices = _mm512_add_epi32(iota, _mm512_set1_epi32(base as i32));
-        // SAFETY: `gaps` holds n values (masked store of lanes base..n); `near` holds n + 16
-        // and count <= base, so 16 words from count stay inside.
-        unsafe {
-            _mm512_mask_storeu_ps(gaps.as_mut_ptr().add(base), lanes, sum);
-            _mm512_storeu_si512(near.as_mut_ptr().add(count).cast(), _mm512_maskz_compress_epi32(inside, indices));
-        }
-        count += inside.count_ones() as usize;
-    }
-    near.truncate(count);
 }
 
 /// Squared distances from `q` of up to [`LEAF_SIZE`] points (the rest infinite).
-#[inline]
-fn leaf_distances(xs: &[f32], ys: &[f32], zs: &[f32], q: [f32; 3]) -> [f32; LEAF_SIZE] {
+#[inline(always)]
+pub(crate) fn leaf_distances(xs: &[f32], ys: &[f32], zs: &[f32], q: [f32; 3]) -> [f32; LEAF_SIZE] {
     let mut dist = [f32::INFINITY; LEAF_SIZE];
     for (((d, &x), &y), &z) in dist.iter_mut().zip(xs).zip(ys).zip(zs) {
         let (dx, dy, dz) = (x - q[0], y - q[1], z - q[2]);
@@ -313,65 +259,37 @@ fn leaf_distances(xs: &[f32], ys: &[f32], zs: &[f32], q: [f32; 3]) -> [f32; LEAF
     dist
 }
 
-/// The AVX-512F distances of a leaf of `n = xs.len()` points to `q` (masked-off lanes zero)
-/// and the lane mask of the points.
-///
-/// # Safety
-/// The CPU must support AVX-512F; `xs`, `ys`, `zs` hold the same count of at most
-/// [`LEAF_SIZE`] points.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,popcnt,bmi1")]
-#[inline]
-unsafe fn leaf_distances_avx512(
-    xs: &[f32],
-    ys: &[f32],
-    zs: &[f32],
-    q: [f32; 3],
-) -> (std::arch::x86_64::__m512, std::arch::x86_64::__mmask16) {
-    use std::arch::x86_64::*;
-    let n = xs.len();
-    let lanes: __mmask16 = if n >= 16 { u16::MAX } else { (1u16 << n) - 1 };
-    // SAFETY: masked loads touch only the `n` lanes inside the slices (masked-off lanes
-    // neither read nor fault).
-    let (x, y, z) = unsafe {
-        (
-            _mm512_maskz_loadu_ps(lanes, xs.as_ptr()),
-            _mm512_maskz_loadu_ps(lanes, ys.as_ptr()),
-            _mm512_maskz_loadu_ps(lanes, zs.as_ptr()),
-        )
-    };
-    let dx = _mm512_sub_ps(x, _mm512_set1_ps(q[0]));
-    let dy = _mm512_sub_ps(y, _mm512_set1_ps(q[1]));
-    let dz = _mm512_sub_ps(z, _mm512_set1_ps(q[2]));
-    let d = _mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy)), _mm512_mul_ps(dz, dz));
-    (d, lanes)
-}
-
-/// AVX-512F path of [`LeafAdmit::leaf_below`].
-///
-/// # Safety
-/// As [`leaf_distances_avx512`].
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,popcnt,bmi1")]
-#[inline]
-unsafe fn leaf_below_avx512(xs: &[f32], ys: &[f32], zs: &[f32], q: [f32; 3], limit: f32) -> ([f32; LEAF_SIZE], u32) {
-    use std::arch::x86_64::*;
-    // SAFETY: the caller's guarantees are this function's.
-    let (d, lanes) = unsafe { leaf_distances_avx512(xs, ys, zs, q) };
-    let below = _mm512_mask_cmp_ps_mask(lanes, d, _mm512_set1_ps(limit), _CMP_LT_OQ);
-    let mut dist = [f32::INFINITY; LEAF_SIZE];
-    // SAFETY: `dist` holds LEAF_SIZE = 16 floats; only the leaf's lanes are stored.
-    unsafe { _mm512_mask_storeu_ps(dist.as_mut_ptr(), lanes, d) };
-    (dist, u32::from(below))
-}
-
 /// Reference path of [`LeafAdmit::keep_smallest`]: the k-th smallest word from a selection
 /// on a copy, then the words up to it compacted to the front in order.
 fn keep_smallest_scalar(words: &mut [u64], n: usize, k: usize, scratch: &mut Vec<u64>) -> Option<u64> {
     let front = words.get_mut(..n)?;
-    scratch.clear();
-    scratch.extend_from_slice(front);
-    let kth = *scratch.select_nth_unstable(k.checked_sub(1)?).1;
+    let extra = n.checked_sub(k)?;
+    let kth = if extra <= FEW_EXTRA {
+        // Barely more than k (the usual case with a tight limit): the k-th smallest is the
+        // smallest of the (extra + 1) largest, kept ascending in a few slots over one pass.
+        let mut slots = [0u64; FEW_EXTRA + 1];
+        let top = slots.get_mut(..=extra)?;
+        let (head, rest) = front.split_at(extra + 1);
+        top.copy_from_slice(head);
+        top.sort_unstable();
+        for &w in rest {
+            let Some(&smallest) = top.first() else { break };
+            if w > smallest {
+                // Drop the smallest, slide the larger ones down until w fits.
+                let mut at = 0;
+                while let Some(&next) = top.get(at + 1).filter(|&&next| next < w) {
+                    top[at] = next;
+                    at += 1;
+                }
+                top[at] = w;
+            }
+        }
+        *top.first()?
+    } else {
+        scratch.clear();
+        scratch.extend_from_slice(front);
+        *scratch.select_nth_unstable(k.checked_sub(1)?).1
+    };
     let mut out = 0usize;
     for i in 0..n {
         // out <= i: every word is read before a write can reach its slot.
@@ -384,57 +302,9 @@ fn keep_smallest_scalar(words: &mut [u64], n: usize, k: usize, scratch: &mut Vec
     Some(kth)
 }
 
-/// AVX-512F path of [`LeafAdmit::keep_smallest`]: every word's rank (how many words are
-/// smaller) counted against all words at once, then the words of rank below `k` compressed to
-/// the front in order.
-///
-/// # Safety
-/// The CPU must support AVX-512F; `0 < k <= n <= MAX_RANKED` and `words` holds at least
-/// `n + ADMIT_SLACK` words.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,popcnt,bmi1")]
-#[inline]
-unsafe fn keep_smallest_avx512(words: &mut [u64], n: usize, k: usize) -> u64 {
-    use std::arch::x86_64::*;
-    const CHUNKS: usize = MAX_RANKED / 8;
-    let chunks = n.div_ceil(8);
-    let lanes = |c: usize| -> __mmask8 {
-        let left = n.saturating_sub(8 * c);
-        if left >= 8 { u8::MAX } else { (1u8 << left) - 1 }
-    };
-    let ptr = words.as_mut_ptr();
-    let mut values = [_mm512_setzero_si512(); CHUNKS];
-    let mut ranks = [_mm512_setzero_si512(); CHUNKS];
-    for (c, v) in values.iter_mut().enumerate().take(chunks) {
-        // SAFETY: masked loads read only words below n.
-        *v = unsafe { _mm512_maskz_loadu_epi64(lanes(c), ptr.add(8 * c).cast()) };
-    }
-    let one = _mm512_set1_epi64(1);
-    for j in 0..n {
-        // SAFETY: j < n <= words.len().
-        let w = _mm512_set1_epi64(unsafe { *ptr.add(j) } as i64);
-        for c in 0..chunks {
-            let (Some(v), Some(r)) = (values.get(c), ranks.get_mut(c)) else { break };
-            let smaller = _mm512_cmplt_epu64_mask(w, *v);
-            *r = _mm512_mask_add_epi64(*r, smaller, *r, one);
-        }
-    }
-    let below = _mm512_set1_epi64(k as i64);
-    let (mut out, mut largest) = (0usize, 0u64);
-    for c in 0..chunks {
-        let (Some(&v), Some(&r)) = (values.get(c), ranks.get(c)) else { break };
-        let keep = _mm512_mask_cmplt_epu64_mask(lanes(c), r, below);
-        largest = largest.max(_mm512_mask_reduce_max_epu64(keep, v));
-        // SAFETY: out <= k < n and words holds n + ADMIT_SLACK >= out + 8 words; the chunks
-        // were all loaded above, so the stores overwrite nothing still to be read.
-        unsafe { _mm512_storeu_si512(ptr.add(out).cast(), _mm512_maskz_compress_epi64(keep, v)) };
-        out += keep.count_ones() as usize;
-    }
-    largest
-}
-
 /// Reference path: distances of the leaf, then branch-free compaction (every candidate is
 /// written, only those inside the limit advance the end).
+#[inline(always)]
 fn admit_scalar(xs: &[f32], ys: &[f32], zs: &[f32], q: [f32; 3], limit: f32, first: u32, out: &mut [u64]) -> usize {
     let dist = leaf_distances(xs, ys, zs, q);
     let mut taken = 0usize;
@@ -445,50 +315,6 @@ fn admit_scalar(xs: &[f32], ys: &[f32], zs: &[f32], q: [f32; 3], limit: f32, fir
         taken += usize::from(d < limit);
     }
     taken
-}
-
-/// AVX-512F path: masked loads of the leaf, the distances as in [`admit_scalar`] (separate
-/// multiplies and adds, no fused rounding), a mask compare, and two 8-word compressions.
-///
-/// # Safety
-/// The CPU must support AVX-512F; `xs`, `ys`, `zs` hold the same count of at most
-/// [`LEAF_SIZE`] points and `out` at least [`ADMIT_SLACK`] words.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,popcnt,bmi1")]
-#[inline]
-unsafe fn admit_avx512(
-    xs: &[f32],
-    ys: &[f32],
-    zs: &[f32],
-    q: [f32; 3],
-    limit: f32,
-    first: u32,
-    out: &mut [u64],
-) -> usize {
-    use std::arch::x86_64::*;
-    // SAFETY: the caller's guarantees include those of `leaf_distances_avx512`.
-    let (d, lanes) = unsafe { leaf_distances_avx512(xs, ys, zs, q) };
-    let inside = _mm512_mask_cmp_ps_mask(lanes, d, _mm512_set1_ps(limit), _CMP_LT_OQ);
-    let bits = _mm512_castps_si512(d);
-    let items = _mm512_add_epi32(
-        _mm512_set1_epi32(first as i32),
-        _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
-    );
-    let words = |half_bits: __m256i, half_items: __m256i| {
-        _mm512_or_si512(_mm512_slli_epi64(_mm512_cvtepu32_epi64(half_bits), 32), _mm512_cvtepu32_epi64(half_items))
-    };
-    let low = words(_mm512_castsi512_si256(bits), _mm512_castsi512_si256(items));
-    let high = words(_mm512_extracti64x4_epi64(bits, 1), _mm512_extracti64x4_epi64(items, 1));
-    let (low_mask, high_mask) = ((inside & 0xff) as __mmask8, (inside >> 8) as __mmask8);
-    let low_count = low_mask.count_ones() as usize;
-    let out_ptr = out.as_mut_ptr();
-    // SAFETY: `out` holds at least ADMIT_SLACK = 17 words; the stores write words 0..8 and
-    // low_count..low_count + 8 <= 16.
-    unsafe {
-        _mm512_storeu_si512(out_ptr.cast(), _mm512_maskz_compress_epi64(low_mask, low));
-        _mm512_storeu_si512(out_ptr.add(low_count).cast(), _mm512_maskz_compress_epi64(high_mask, high));
-    }
-    low_count + high_mask.count_ones() as usize
 }
 
 #[cfg(test)]
@@ -502,7 +328,7 @@ mod tests {
     #[test]
     fn every_path_admits_what_the_scalar_path_admits() {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
-        let paths: Vec<LeafAdmit> = [LeafAdmit::Scalar, LeafAdmit::detect()].into_iter().collect();
+        let paths = LeafAdmit::available();
         for trial in 0..4000 {
             let n = trial % (LEAF_SIZE + 1);
             let mut coords = |spread: f32| -> Vec<f32> { (0..n).map(|_| rng.random_range(-spread..spread)).collect() };
@@ -552,9 +378,11 @@ mod tests {
             for limit in [0.0, at_gap, rng.random_range(0.0..4.0), f32::INFINITY] {
                 let (mut want_gaps, mut want_near) = (Vec::new(), Vec::new());
                 LeafAdmit::Scalar.near_leaves(&lo, &hi, q, limit, &mut want_gaps, &mut want_near);
-                let (mut got_gaps, mut got_near) = (vec![7.0], vec![7]);
-                LeafAdmit::detect().near_leaves(&lo, &hi, q, limit, &mut got_gaps, &mut got_near);
-                assert_eq!((&got_gaps, &got_near), (&want_gaps, &want_near), "n {n}, limit {limit}");
+                for path in LeafAdmit::available() {
+                    let (mut got_gaps, mut got_near) = (vec![7.0], vec![7]);
+                    path.near_leaves(&lo, &hi, q, limit, &mut got_gaps, &mut got_near);
+                    assert_eq!((&got_gaps, &got_near), (&want_gaps, &want_near), "{path:?} n {n}, limit {limit}");
+                }
                 assert!(want_near.iter().all(|&i| want_gaps[i as usize] < limit));
             }
         }
@@ -579,7 +407,7 @@ mod tests {
             sorted.sort_unstable();
             let kth = sorted[k - 1];
             let want: Vec<u64> = words.iter().copied().filter(|&w| w <= kth).collect();
-            for path in [LeafAdmit::Scalar, LeafAdmit::detect()] {
+            for path in LeafAdmit::available() {
                 let mut got = words.clone();
                 got.resize(n + ADMIT_SLACK, 0);
                 assert_eq!(path.keep_smallest(&mut got, n, k, &mut scratch), Some(kth), "{path:?} n {n} k {k}");
@@ -587,7 +415,7 @@ mod tests {
             }
         }
         let mut words = vec![1u64, 2, 3];
-        for path in [LeafAdmit::Scalar, LeafAdmit::detect()] {
+        for path in LeafAdmit::available() {
             assert_eq!(path.keep_smallest(&mut words, 3, 1, &mut scratch), Some(1), "no slack: the scalar path");
             assert_eq!(path.keep_smallest(&mut words, 3, 0, &mut scratch), None);
             assert_eq!(path.keep_smallest(&mut words, 3, 4, &mut scratch), None);
@@ -609,9 +437,11 @@ mod tests {
             let r = rng.random_range(0.0..1.0);
             let mut want = bounds.clone();
             LeafAdmit::Scalar.tighten_bounds(&mut want, [&xs, &ys, &zs], q, r);
-            let mut got = bounds.clone();
-            LeafAdmit::detect().tighten_bounds(&mut got, [&xs, &ys, &zs], q, r);
-            assert_eq!(got, want, "n {n}");
+            for path in LeafAdmit::available() {
+                let mut got = bounds.clone();
+                path.tighten_bounds(&mut got, [&xs, &ys, &zs], q, r);
+                assert_eq!(got, want, "{path:?} n {n}");
+            }
             assert!(want.iter().zip(&bounds).all(|(w, b)| w <= b));
         }
         let mut bounds = vec![1.0f32; 3];
