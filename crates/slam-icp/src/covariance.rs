@@ -4,6 +4,7 @@
 //! statistics come from slam-cloud.
 
 use nalgebra::{Matrix3, Point3, Vector3};
+use rayon::prelude::*;
 
 use crate::neighbourhoods::{MAX_LISTED, Neighbourhoods, listed};
 
@@ -66,4 +67,73 @@ pub fn regularise(cov: &Matrix3<f32>) -> (Matrix3<f32>, Vector3<f32>) {
     let n = if n.iter().all(|v| v.is_finite()) && n.norm() > 0.5 { n.normalize() } else { Vector3::z() };
     let reg = Matrix3::identity() - n * n.transpose() * (1.0 - GICP_EPSILON as f64);
     (reg.cast::<f32>(), n.cast::<f32>())
+}
+
+/// Covariances regularised per rayon task.
+const REGULARISE_CHUNK: usize = 512;
+
+/// [`regularise`] of every raw covariance, on rayon: `(regularised covariances, normals)`.
+/// Where the CPU has AVX-512F, eight at a time in f64 lanes with the same operations in the
+/// same order, so the results are bit for bit those of [`regularise`].
+pub fn regularise_all(raw: &[Matrix3<f32>]) -> (Vec<Matrix3<f32>>, Vec<Vector3<f32>>) {
+    let mut covs = vec![Matrix3::identity(); raw.len()];
+    let mut normals = vec![Vector3::z(); raw.len()];
+    #[cfg(target_arch = "x86_64")]
+    let lanes = std::arch::is_x86_feature_detected!("avx512f");
+    raw.par_chunks(REGULARISE_CHUNK)
+        .zip(covs.par_chunks_mut(REGULARISE_CHUNK))
+        .zip(normals.par_chunks_mut(REGULARISE_CHUNK))
+        .for_each(|((raw, covs), normals)| {
+            #[cfg(target_arch = "x86_64")]
+            if lanes {
+                // SAFETY: AVX-512F was detected above.
+                unsafe { crate::regularise_avx512::regularise_into(raw, covs, normals) };
+                return;
+            }
+            for ((c, cov), normal) in raw.iter().zip(covs.iter_mut()).zip(normals.iter_mut()) {
+                (*cov, *normal) = regularise(c);
+            }
+        });
+    (covs, normals)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Rotation3;
+
+    /// The batch gives exactly the per-matrix results: planes, lines, blobs, diagonal and zero
+    /// matrices, with counts that leave a short last batch.
+    #[test]
+    fn the_batch_regularises_bit_for_bit_as_one_at_a_time() {
+        let mut state = 99u64;
+        let mut next = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((state >> 11) as f64 / (1u64 << 53) as f64) as f32
+        };
+        let mut raw = Vec::new();
+        for i in 0..2_000 {
+            let spread = match i % 5 {
+                0 => [1.0, 0.8, 1e-4],
+                1 => [1.0, 1e-3, 1e-3],
+                2 => [0.5, 0.5, 0.5],
+                3 => [next(), next(), next() * 1e-2],
+                _ => [1e-3 * next(), 2e-3, 4e-3 * next()],
+            };
+            let rot = Rotation3::from_euler_angles(next() * 6.0, next() * 6.0, next() * 6.0);
+            let d = Matrix3::from_diagonal(&Vector3::new(spread[0], spread[1], spread[2]));
+            raw.push(if i % 7 == 6 { d } else { rot.matrix() * d * rot.matrix().transpose() });
+        }
+        raw.push(Matrix3::zeros());
+        raw.push(Matrix3::identity());
+        raw.push(Matrix3::from_diagonal(&Vector3::new(3.0, 1.0, 2.0)));
+        for len in [0, 1, 7, 8, 9, raw.len()] {
+            let (covs, normals) = regularise_all(&raw[..len]);
+            for (i, c) in raw[..len].iter().enumerate() {
+                let (want_cov, want_normal) = regularise(c);
+                assert_eq!(covs[i], want_cov, "matrix {i} of {len}");
+                assert_eq!(normals[i], want_normal, "matrix {i} of {len}");
+            }
+        }
+    }
 }

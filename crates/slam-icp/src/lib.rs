@@ -19,6 +19,8 @@ pub mod photometric;
 pub mod prepare;
 pub mod prior;
 pub mod register;
+#[cfg(target_arch = "x86_64")]
+mod regularise_avx512;
 pub mod settings;
 pub mod svd;
 

@@ -1,7 +1,7 @@
 //! A cloud preprocessed once (downsampled, ordered, with normals, covariances, colour and
 //! kd-tree) and reused: the target of one registration is the source of the next.
 
-use crate::covariance::{knn_covariances_and_neighbourhoods, regularise};
+use crate::covariance::{knn_covariances_and_neighbourhoods, regularise_all};
 use crate::error::{Error, Result};
 use crate::hsi::hs_disk;
 use crate::kdtree::KdTree3;
@@ -195,7 +195,7 @@ impl Level {
             }
             let (raw, hoods) =
                 knn_covariances_and_neighbourhoods(&points, settings.neighbours_k.min(n), settings.target_search);
-            let (covs, nrms): (Vec<_>, Vec<_>) = raw.par_iter().map(regularise).unzip();
+            let (covs, nrms) = regularise_all(&raw);
             let covariances = if settings.covariances { Some(covs) } else { None };
             (Some(nrms), settings.normals, covariances, hoods)
         };
