@@ -223,8 +223,8 @@ struct GroupScratch {
     run_gap: Vec<f32>,
     /// The runs whose box comes within one query's limit.
     near: Vec<u32>,
-    /// Candidates inside one query's bound: (squared distance, leaf-order index).
-    /// (Packed by [`pack`]: ordering the words orders the distances.)
+    /// Candidates inside one query's bound: (squared distance, leaf-order index) packed into
+    /// one word each (`knn_admit::pack`: ordering the words orders the distances).
     picked: Vec<u64>,
     /// Scratch copy of the picked candidates for the selection of the k nearest.
     ranked: Vec<u64>,
@@ -297,8 +297,9 @@ impl GroupScratch {
         self.picked.get(..k).unwrap_or(&[])
     }
 
-    /// Leaves in `picked` the `k` candidates nearest to `q` (unordered) and returns the
-    /// squared k-th distance, provided at least `k` lie within `bound_sq`; `None` otherwise.
+    /// Leaves in `picked` the `k` candidates nearest to `q` (in the order they were admitted)
+    /// and returns the squared k-th distance, provided at least `k` lie within `bound_sq`;
+    /// `None` otherwise.
     fn select(&mut self, tree: &KnnTree, q: [f32; 3], bound_sq: f32, k: usize) -> Option<f32> {
         match self.admit {
             LeafAdmit::Scalar => self.select_on(LeafAdmit::Scalar, tree, q, bound_sq, k),
