@@ -16,7 +16,7 @@ use nalgebra::Point3;
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::knn_admit::{ADMIT_SLACK, LeafAdmit, unpack};
+use crate::knn_admit::{ADMIT_SLACK, LeafAdmit, LeafBoxes, unpack};
 use crate::neighbours::Neighbour;
 
 /// Most points in one leaf.
@@ -216,9 +216,8 @@ impl Candidates for NearestOne {
 struct GroupScratch {
     /// The candidates' leaf runs (leaf-order spans of the tree's points).
     runs: Vec<(u32, u32)>,
-    /// The runs' bounding boxes, one array per bound and axis (scanned together per query).
-    run_lo: [Vec<f32>; 3],
-    run_hi: [Vec<f32>; 3],
+    /// The runs' bounding boxes (scanned together per query).
+    run_boxes: LeafBoxes,
     /// Squared distance of one query to each run's box.
     run_gap: Vec<f32>,
     /// The runs whose box comes within one query's limit.
@@ -251,8 +250,7 @@ impl GroupScratch {
             nbrs: Vec::with_capacity(k),
             admit,
             runs: Vec::new(),
-            run_lo: Default::default(),
-            run_hi: Default::default(),
+            run_boxes: LeafBoxes::default(),
             run_gap: Vec::new(),
             near: Vec::new(),
             picked: Vec::new(),
@@ -269,10 +267,7 @@ impl GroupScratch {
         self.leaves.clear();
         tree.leaves_within(q, radius * radius, &mut self.leaves);
         self.runs.clear();
-        for axis in 0..3 {
-            self.run_lo[axis].clear();
-            self.run_hi[axis].clear();
-        }
+        self.run_boxes.clear();
         let mut total = 0usize;
         for &leaf in &self.leaves {
             let (Some(n), Some(bounds)) = (tree.nodes.get(leaf as usize), tree.boxes.get(leaf as usize)) else {
@@ -280,10 +275,7 @@ impl GroupScratch {
             };
             self.runs.push((n.left, n.right));
             total += (n.right - n.left) as usize;
-            for axis in 0..3 {
-                self.run_lo[axis].push(bounds[axis]);
-                self.run_hi[axis].push(bounds[axis + 3]);
-            }
+            self.run_boxes.push(bounds);
         }
         // Room for every candidate plus the slots a leaf admission writes past the end;
         // `select` never shrinks it.
@@ -335,10 +327,10 @@ impl GroupScratch {
         // in each path's copy of this function).
         let listed = path != LeafAdmit::Scalar;
         if listed {
-            path.near_leaves(&self.run_lo, &self.run_hi, q, limit, &mut self.run_gap, &mut self.near);
+            path.near_leaves(&self.run_boxes, q, limit, &mut self.run_gap, &mut self.near);
         } else {
             self.run_gap.clear();
-            crate::knn_admit::leaf_gaps(&self.run_lo, &self.run_hi, q, &mut self.run_gap);
+            crate::knn_admit::leaf_gaps(&self.run_boxes, q, &mut self.run_gap);
         }
         let visits = if listed { self.near.len() } else { self.runs.len() };
         for visit in 0..visits {
@@ -698,7 +690,7 @@ impl KnnTree {
             }
             return;
         }
-        let (dist, mut below) = path.leaf_below(xs, ys, zs, q, worst);
+        let (dist, mut below) = path.leaf_below([xs, ys, zs], q, worst);
         while below != 0 {
             let j = below.trailing_zeros() as usize;
             below &= below - 1;

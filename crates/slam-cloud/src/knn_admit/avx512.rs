@@ -4,7 +4,7 @@
 
 use std::arch::x86_64::*;
 
-use super::MAX_RANKED;
+use super::{LeafBoxes, MAX_RANKED};
 use crate::knn_tree::LEAF_SIZE;
 
 /// AVX-512F path of [`super::LeafAdmit::tighten_bounds`]: 16 points per step, the same operations
@@ -43,15 +43,8 @@ pub(super) unsafe fn tighten_bounds(bounds: &mut [f32], [xs, ys, zs]: [&[f32]; 3
 /// The CPU must support AVX-512F and the six arrays hold the same count.
 #[target_feature(enable = "avx512f,popcnt,bmi1")]
 #[inline]
-pub(super) unsafe fn near_leaves(
-    lo: &[Vec<f32>; 3],
-    hi: &[Vec<f32>; 3],
-    q: [f32; 3],
-    limit: f32,
-    gaps: &mut Vec<f32>,
-    near: &mut Vec<u32>,
-) {
-    let n = lo[0].len();
+pub(super) unsafe fn near_leaves(boxes: &LeafBoxes, q: [f32; 3], limit: f32, gaps: &mut Vec<f32>, near: &mut Vec<u32>) {
+    let n = boxes.lo[0].len();
     gaps.resize(n, 0.0);
     near.resize(n + 16, 0);
     let limit = _mm512_set1_ps(limit);
@@ -62,15 +55,15 @@ pub(super) unsafe fn near_leaves(
         let left = n - base;
         let lanes: __mmask16 = if left >= 16 { u16::MAX } else { (1u16 << left) - 1 };
         let mut sum = zero;
-        for axis in 0..3 {
+        for (axis, ((lo, hi), &qa)) in boxes.lo.iter().zip(&boxes.hi).zip(&q).enumerate() {
             // SAFETY: masked loads read only lanes base..n of arrays of length n.
             let (l, h) = unsafe {
                 (
-                    _mm512_maskz_loadu_ps(lanes, lo[axis].as_ptr().add(base)),
-                    _mm512_maskz_loadu_ps(lanes, hi[axis].as_ptr().add(base)),
+                    _mm512_maskz_loadu_ps(lanes, lo.as_ptr().add(base)),
+                    _mm512_maskz_loadu_ps(lanes, hi.as_ptr().add(base)),
                 )
             };
-            let qa = _mm512_set1_ps(q[axis]);
+            let qa = _mm512_set1_ps(qa);
             let g = _mm512_max_ps(_mm512_max_ps(_mm512_sub_ps(l, qa), _mm512_sub_ps(qa, h)), zero);
             let g2 = _mm512_mul_ps(g, g);
             sum = if axis == 0 { g2 } else { _mm512_add_ps(sum, g2) };
@@ -126,13 +119,7 @@ pub(super) unsafe fn leaf_distances(
 /// As [`leaf_distances`].
 #[target_feature(enable = "avx512f,popcnt,bmi1")]
 #[inline]
-pub(super) unsafe fn leaf_below(
-    xs: &[f32],
-    ys: &[f32],
-    zs: &[f32],
-    q: [f32; 3],
-    limit: f32,
-) -> ([f32; LEAF_SIZE], u32) {
+pub(super) unsafe fn leaf_below([xs, ys, zs]: [&[f32]; 3], q: [f32; 3], limit: f32) -> ([f32; LEAF_SIZE], u32) {
     // SAFETY: the caller's guarantees are this function's.
     let (d, lanes) = unsafe { leaf_distances(xs, ys, zs, q) };
     let below = _mm512_mask_cmp_ps_mask(lanes, d, _mm512_set1_ps(limit), _CMP_LT_OQ);

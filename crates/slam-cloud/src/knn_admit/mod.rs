@@ -17,6 +17,31 @@ mod avx512;
 /// whole blocks; only the admitted words count).
 pub(crate) const ADMIT_SLACK: usize = LEAF_SIZE + 1;
 
+/// The bounding boxes of the gathered leaves: one array per axis of their lower (`lo`) and
+/// upper (`hi`) corners.
+#[derive(Debug, Default)]
+pub(crate) struct LeafBoxes {
+    /// Lower corners, x, y and z arrays.
+    pub lo: [Vec<f32>; 3],
+    /// Upper corners, x, y and z arrays.
+    pub hi: [Vec<f32>; 3],
+}
+
+impl LeafBoxes {
+    /// Empties the six arrays (keeping their capacity).
+    pub(crate) fn clear(&mut self) {
+        self.lo.iter_mut().chain(&mut self.hi).for_each(Vec::clear);
+    }
+
+    /// Appends a box given as (min x, y, z, max x, y, z).
+    pub(crate) fn push(&mut self, bounds: &[f32; 6]) {
+        for axis in 0..3 {
+            self.lo[axis].push(bounds[axis]);
+            self.hi[axis].push(bounds[axis + 3]);
+        }
+    }
+}
+
 /// Which implementation admits leaves on this CPU.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum LeafAdmit {
@@ -57,18 +82,11 @@ impl LeafAdmit {
         paths
     }
 
-    /// The squared distances from `q` of a leaf's points (coordinates `xs`, `ys`, `zs`; at
+    /// The squared distances from `q` of a leaf's points (coordinate arrays `[xs, ys, zs]`; at
     /// most [`LEAF_SIZE`], slots past them infinite) and the bit mask of those strictly below
     /// `limit` (bit `j` for point `j`; empty when the three lengths differ).
     #[inline(always)]
-    pub(crate) fn leaf_below(
-        self,
-        xs: &[f32],
-        ys: &[f32],
-        zs: &[f32],
-        q: [f32; 3],
-        limit: f32,
-    ) -> ([f32; LEAF_SIZE], u32) {
+    pub(crate) fn leaf_below(self, [xs, ys, zs]: [&[f32]; 3], q: [f32; 3], limit: f32) -> ([f32; LEAF_SIZE], u32) {
         let n = xs.len();
         if n > LEAF_SIZE || ys.len() != n || zs.len() != n {
             return ([f32::INFINITY; LEAF_SIZE], 0);
@@ -82,7 +100,7 @@ impl LeafAdmit {
             // SAFETY: `detect` chose this path only where the CPU has AVX-512F, and the
             // lengths were checked above.
             #[cfg(target_arch = "x86_64")]
-            Self::Avx512 => unsafe { avx512::leaf_below(xs, ys, zs, q, limit) },
+            Self::Avx512 => unsafe { avx512::leaf_below([xs, ys, zs], q, limit) },
         }
     }
 
@@ -123,14 +141,12 @@ impl LeafAdmit {
         }
     }
 
-    /// Writes the squared gap from `q` to every leaf box (`lo`, `hi`: one array per axis of
-    /// the boxes' lower and upper corners) into `gaps`, and the indices of the boxes whose gap
-    /// is strictly below `limit`, ascending, into `near` (both cleared first; nothing when the
-    /// six arrays differ in length).
+    /// Writes the squared gap from `q` to every leaf box into `gaps`, and the indices of the
+    /// boxes whose gap is strictly below `limit`, ascending, into `near` (both cleared first;
+    /// nothing when the six arrays differ in length).
     pub(crate) fn near_leaves(
         self,
-        lo: &[Vec<f32>; 3],
-        hi: &[Vec<f32>; 3],
+        boxes: &LeafBoxes,
         q: [f32; 3],
         limit: f32,
         gaps: &mut Vec<f32>,
@@ -138,16 +154,16 @@ impl LeafAdmit {
     ) {
         gaps.clear();
         near.clear();
-        let n = lo[0].len();
-        if lo.iter().chain(hi).any(|axis| axis.len() != n) {
+        let n = boxes.lo[0].len();
+        if boxes.lo.iter().chain(&boxes.hi).any(|axis| axis.len() != n) {
             return;
         }
         match self {
-            Self::Scalar => near_leaves_scalar(lo, hi, q, limit, gaps, near),
+            Self::Scalar => near_leaves_scalar(boxes, q, limit, gaps, near),
             // SAFETY: `detect` chose this path only where the CPU has AVX-512F, and the
             // lengths were checked above.
             #[cfg(target_arch = "x86_64")]
-            Self::Avx512 => unsafe { avx512::near_leaves(lo, hi, q, limit, gaps, near) },
+            Self::Avx512 => unsafe { avx512::near_leaves(boxes, q, limit, gaps, near) },
         }
     }
 
@@ -221,24 +237,17 @@ fn tighten_bounds_scalar(bounds: &mut [f32], [xs, ys, zs]: [&[f32]; 3], q: [f32;
 
 /// Reference path of [`LeafAdmit::near_leaves`] (lengths checked by the caller).
 #[inline(always)]
-fn near_leaves_scalar(
-    lo: &[Vec<f32>; 3],
-    hi: &[Vec<f32>; 3],
-    q: [f32; 3],
-    limit: f32,
-    gaps: &mut Vec<f32>,
-    near: &mut Vec<u32>,
-) {
-    leaf_gaps(lo, hi, q, gaps);
+fn near_leaves_scalar(boxes: &LeafBoxes, q: [f32; 3], limit: f32, gaps: &mut Vec<f32>, near: &mut Vec<u32>) {
+    leaf_gaps(boxes, q, gaps);
     near.extend(gaps.iter().zip(0u32..).filter(|&(&g, _)| g < limit).map(|(_, i)| i));
 }
 
 /// Appends the squared gap from `q` to every leaf box to `gaps` (the scalar path's selection
 /// visits every leaf and skips the far ones itself: a list of the near ones costs it more).
 #[inline(always)]
-pub(crate) fn leaf_gaps(lo: &[Vec<f32>; 3], hi: &[Vec<f32>; 3], q: [f32; 3], gaps: &mut Vec<f32>) {
-    let [lx, ly, lz] = lo;
-    let [hx, hy, hz] = hi;
+pub(crate) fn leaf_gaps(boxes: &LeafBoxes, q: [f32; 3], gaps: &mut Vec<f32>) {
+    let [lx, ly, lz] = &boxes.lo;
+    let [hx, hy, hz] = &boxes.hi;
     gaps.extend(
         lx.iter()
             .zip(ly)
@@ -363,33 +372,32 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         for trial in 0..600 {
             let n = trial % 70;
-            let (mut lo, mut hi): ([Vec<f32>; 3], [Vec<f32>; 3]) = Default::default();
+            let mut boxes = LeafBoxes::default();
             for _ in 0..n {
-                for axis in 0..3 {
-                    let a: f32 = rng.random_range(-2.0..2.0);
-                    lo[axis].push(a);
-                    hi[axis].push(a + rng.random_range(0.0..0.5));
-                }
+                let corner: [f32; 3] = std::array::from_fn(|_| rng.random_range(-2.0..2.0));
+                let size: [f32; 3] = std::array::from_fn(|_| rng.random_range(0.0..0.5));
+                let [x, y, z] = corner;
+                boxes.push(&[x, y, z, x + size[0], y + size[1], z + size[2]]);
             }
             let q = [rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0)];
             let (mut gaps, mut near) = (Vec::new(), Vec::new());
-            near_leaves_scalar(&lo, &hi, q, f32::INFINITY, &mut gaps, &mut near);
+            near_leaves_scalar(&boxes, q, f32::INFINITY, &mut gaps, &mut near);
             let at_gap = gaps.get(n / 2).copied().unwrap_or(1.0);
             for limit in [0.0, at_gap, rng.random_range(0.0..4.0), f32::INFINITY] {
                 let (mut want_gaps, mut want_near) = (Vec::new(), Vec::new());
-                LeafAdmit::Scalar.near_leaves(&lo, &hi, q, limit, &mut want_gaps, &mut want_near);
+                LeafAdmit::Scalar.near_leaves(&boxes, q, limit, &mut want_gaps, &mut want_near);
                 for path in LeafAdmit::available() {
                     let (mut got_gaps, mut got_near) = (vec![7.0], vec![7]);
-                    path.near_leaves(&lo, &hi, q, limit, &mut got_gaps, &mut got_near);
+                    path.near_leaves(&boxes, q, limit, &mut got_gaps, &mut got_near);
                     assert_eq!((&got_gaps, &got_near), (&want_gaps, &want_near), "{path:?} n {n}, limit {limit}");
                 }
                 assert!(want_near.iter().all(|&i| want_gaps[i as usize] < limit));
             }
         }
-        let (lo, mut hi): ([Vec<f32>; 3], [Vec<f32>; 3]) = (Default::default(), Default::default());
-        hi[0].push(1.0);
+        let mut boxes = LeafBoxes::default();
+        boxes.hi[0].push(1.0);
         let (mut gaps, mut near) = (vec![1.0], vec![1]);
-        LeafAdmit::detect().near_leaves(&lo, &hi, [0.0; 3], 1.0, &mut gaps, &mut near);
+        LeafAdmit::detect().near_leaves(&boxes, [0.0; 3], 1.0, &mut gaps, &mut near);
         assert!(gaps.is_empty() && near.is_empty(), "mismatched arrays give nothing");
     }
 
