@@ -71,14 +71,15 @@ impl LeafAdmit {
     /// Every path this CPU runs, the scalar reference first (the tests compare them).
     #[cfg(test)]
     pub(crate) fn available() -> Vec<Self> {
-        let mut paths = vec![Self::Scalar];
+        let paths = vec![Self::Scalar];
         #[cfg(target_arch = "x86_64")]
-        {
-            let extras = std::arch::is_x86_feature_detected!("popcnt") && std::arch::is_x86_feature_detected!("bmi1");
-            if extras && std::arch::is_x86_feature_detected!("avx512f") {
+        let paths = {
+            let mut paths = paths;
+            if Self::detect() == Self::Avx512 {
                 paths.push(Self::Avx512);
             }
-        }
+            paths
+        };
         paths
     }
 
@@ -201,6 +202,7 @@ const FEW_EXTRA: usize = 6;
 
 /// Most words the AVX-512 path of [`LeafAdmit::keep_smallest`] ranks (eight registers of
 /// eight; beyond, it takes the scalar path).
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 pub(crate) const MAX_RANKED: usize = 64;
 
 /// A candidate as one integer word: the squared distance's bits above the leaf-order index.
