@@ -16,7 +16,7 @@ use nalgebra::Point3;
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::knn_admit::{ADMIT_SLACK, LeafAdmit, LeafBoxes, unpack};
+use crate::knn_admit::{ADMIT_SLACK, LeafAdmit, LeafBoxes, WIDEN_MARGIN, WIDEN_SCALE, unpack};
 use crate::neighbours::Neighbour;
 
 /// Most points in one leaf.
@@ -27,6 +27,10 @@ const PARALLEL_BUILD_MIN: usize = 16_384;
 
 /// Whole-cloud queries give each rayon task at least this many points.
 const QUERY_CHUNK: usize = 512;
+
+/// Relative part of the margin by which a radius the gathered leaves cover is shrunk (the
+/// counterpart of `knn_admit::WIDEN_SCALE`).
+const SHRINK_SCALE: f32 = 1.0 - 1e-4;
 
 /// Most points in one group of whole-cloud queries sharing one candidate gathering.
 pub const GROUP_POINTS: usize = 24;
@@ -477,12 +481,19 @@ impl KnnTree {
     {
         let in_leaf_order = self.map_all_on(LeafAdmit::detect(), k, missing.clone(), f);
         let mut out = vec![missing; self.input_len];
+        self.scatter_from_leaf_order(in_leaf_order, &mut out);
+        out
+    }
+
+    /// Writes values given in the tree's leaf order (one per indexed point, as
+    /// [`Self::map_all_in_leaf_order`] returns them) to their input indices in `out`; slots of
+    /// points left out of the tree, and indices beyond `out`, are left as they are.
+    pub fn scatter_from_leaf_order<T>(&self, in_leaf_order: impl IntoIterator<Item = T>, out: &mut [T]) {
         for (value, &i) in in_leaf_order.into_iter().zip(&self.original) {
             if let Some(slot) = out.get_mut(i as usize) {
                 *slot = value;
             }
         }
-        out
     }
 
     /// [`Self::map_all`] with the results in the tree's leaf order: entry `j` belongs to
@@ -572,8 +583,8 @@ impl KnnTree {
         // against rounding) and the radius around q0 that covers the bound balls of the
         // queries near q0; a query far from q0 joins in only once an answered neighbour has
         // tightened its bound enough.
-        let widen = |r: f32| r * (1.0 + 1e-4) + 1e-6;
-        let shrink = |r: f32| r * (1.0 - 1e-4) - 1e-6;
+        let widen = |r: f32| r * WIDEN_SCALE + WIDEN_MARGIN;
+        let shrink = |r: f32| r * SHRINK_SCALE - WIDEN_MARGIN;
         s.offsets.clear();
         s.offsets.extend(gx.iter().zip(gy).zip(gz).map(|((&x, &y), &z)| distance([x, y, z], q0)));
         s.bounds.clear();

@@ -37,24 +37,14 @@ pub fn knn_covariances_and_neighbourhoods(
     let mut covs = vec![Matrix3::identity(); points.len()];
     if !lists || k > MAX_LISTED {
         let found = knn.map_all_in_leaf_order(k, Matrix3::identity(), |_, nbrs| covariance(nbrs));
-        for (cov, &i) in found.into_iter().zip(knn.leaf_order()) {
-            if let Some(slot) = covs.get_mut(i as usize) {
-                *slot = cov;
-            }
-        }
+        knn.scatter_from_leaf_order(found, &mut covs);
         return (covs, None);
     }
     let found = knn.map_all_in_leaf_order(k, (Matrix3::identity(), (0.0f32, [u32::MAX; MAX_LISTED])), |_, nbrs| {
         (covariance(nbrs), listed(nbrs, k))
     });
-    let mut hoods = Neighbourhoods::unlisted(k, points.len());
-    for ((cov, list), &i) in found.into_iter().zip(knn.leaf_order()) {
-        if let Some(slot) = covs.get_mut(i as usize) {
-            *slot = cov;
-        }
-        hoods.set(i as usize, list);
-    }
-    hoods.tree = Some(knn);
+    knn.scatter_from_leaf_order(found.iter().map(|&(cov, _)| cov), &mut covs);
+    let hoods = Neighbourhoods::from_leaf_order(k, points.len(), found.into_iter().map(|(_, list)| list), knn);
     (covs, Some(hoods))
 }
 

@@ -61,29 +61,30 @@ impl Neighbourhoods {
         }
         let knn = slam_cloud::KnnTree::build(points).ok()?;
         let lists = knn.map_all_in_leaf_order(k, (0.0f32, [u32::MAX; MAX_LISTED]), |_, nbrs| listed(nbrs, k));
-        let mut hoods = Self::unlisted(k, points.len());
-        for (list, &i) in lists.into_iter().zip(knn.leaf_order()) {
-            hoods.set(i as usize, list);
-        }
-        hoods.tree = Some(knn);
-        Some(hoods)
+        Some(Self::from_leaf_order(k, points.len(), lists, knn))
     }
 
-    /// Lists for `n` points with none filled in yet (every point unlisted: reach 0, so no walk
-    /// is ever proven from it, and no members) and no tree.
-    pub(crate) fn unlisted(k: usize, n: usize) -> Self {
-        Self { k, indices: vec![u32::MAX; n * k], reach_sq: vec![0.0; n], tree: None }
-    }
-
-    /// Sets point `i`'s `(reach, list)` as [`listed`] gives it (nothing beyond the points).
-    pub(crate) fn set(&mut self, i: usize, (reach, list): (f32, [u32; MAX_LISTED])) {
-        let k = self.k;
-        if let (Some(r), Some(slots), Some(members)) =
-            (self.reach_sq.get_mut(i), self.indices.get_mut(i * k..(i + 1) * k), list.get(..k))
-        {
-            *r = reach;
-            slots.copy_from_slice(members);
+    /// Lists of `n` points from one `(reach, list)` per point of `tree` in its leaf order (as
+    /// [`listed`] gives them), with that tree; points left out of it stay unlisted (reach 0, so
+    /// no walk is ever proven from them, and no members).
+    pub(crate) fn from_leaf_order(
+        k: usize,
+        n: usize,
+        lists: impl IntoIterator<Item = (f32, [u32; MAX_LISTED])>,
+        tree: slam_cloud::KnnTree,
+    ) -> Self {
+        let (mut indices, mut reach_sq) = (vec![u32::MAX; n * k], vec![0.0f32; n]);
+        // Written in place, point by point (no reordered copy of the lists).
+        for ((reach, list), &i) in lists.into_iter().zip(tree.leaf_order()) {
+            let i = i as usize;
+            if let (Some(r), Some(slots), Some(members)) =
+                (reach_sq.get_mut(i), indices.get_mut(i * k..(i + 1) * k), list.get(..k))
+            {
+                *r = reach;
+                slots.copy_from_slice(members);
+            }
         }
+        Self { k, indices, reach_sq, tree: Some(tree) }
     }
 
     /// The nearest of `points` (the cloud the lists were built on) to `query`, found through the

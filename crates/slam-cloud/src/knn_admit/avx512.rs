@@ -4,7 +4,7 @@
 
 use std::arch::x86_64::*;
 
-use super::{LeafBoxes, MAX_RANKED};
+use super::{LeafBoxes, MAX_RANKED, WIDEN_MARGIN, WIDEN_SCALE};
 use crate::knn_tree::LEAF_SIZE;
 
 /// AVX-512F path of [`super::LeafAdmit::tighten_bounds`]: 16 points per step, the same operations
@@ -17,7 +17,7 @@ use crate::knn_tree::LEAF_SIZE;
 pub(super) unsafe fn tighten_bounds(bounds: &mut [f32], [xs, ys, zs]: [&[f32]; 3], q: [f32; 3], r: f32) {
     let n = bounds.len();
     let (qx, qy, qz) = (_mm512_set1_ps(q[0]), _mm512_set1_ps(q[1]), _mm512_set1_ps(q[2]));
-    let (rv, scale, margin) = (_mm512_set1_ps(r), _mm512_set1_ps(1.0 + 1e-4), _mm512_set1_ps(1e-6));
+    let (rv, scale, margin) = (_mm512_set1_ps(r), _mm512_set1_ps(WIDEN_SCALE), _mm512_set1_ps(WIDEN_MARGIN));
     for base in (0..n).step_by(16) {
         let left = n - base;
         let lanes: __mmask16 = if left >= 16 { u16::MAX } else { (1u16 << left) - 1 };

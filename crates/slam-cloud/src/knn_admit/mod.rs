@@ -13,6 +13,13 @@ use crate::knn_tree::LEAF_SIZE;
 #[cfg(target_arch = "x86_64")]
 mod avx512;
 
+/// Relative part of the whole-cloud search's rounding margin on distance bounds: a bound `r`
+/// is widened to `r * WIDEN_SCALE + WIDEN_MARGIN` (and a covered radius shrunk by as much).
+pub(crate) const WIDEN_SCALE: f32 = 1.0 + 1e-4;
+
+/// Absolute part of that margin, metres.
+pub(crate) const WIDEN_MARGIN: f32 = 1e-6;
+
 /// Slots past the write position that [`LeafAdmit::admit`] may overwrite (every path writes
 /// whole blocks; only the admitted words count).
 pub(crate) const ADMIT_SLACK: usize = LEAF_SIZE + 1;
@@ -54,18 +61,21 @@ pub(crate) enum LeafAdmit {
 }
 
 impl LeafAdmit {
-    /// The fastest implementation this CPU runs.
+    /// The fastest implementation this CPU runs (probed once; every tree search asks).
     pub(crate) fn detect() -> Self {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f")
-                && std::arch::is_x86_feature_detected!("popcnt")
-                && std::arch::is_x86_feature_detected!("bmi1")
+        static CHOSEN: std::sync::OnceLock<LeafAdmit> = std::sync::OnceLock::new();
+        *CHOSEN.get_or_init(|| {
+            #[cfg(target_arch = "x86_64")]
             {
-                return Self::Avx512;
+                if std::arch::is_x86_feature_detected!("avx512f")
+                    && std::arch::is_x86_feature_detected!("popcnt")
+                    && std::arch::is_x86_feature_detected!("bmi1")
+                {
+                    return Self::Avx512;
+                }
             }
-        }
-        Self::Scalar
+            Self::Scalar
+        })
     }
 
     /// Every path this CPU runs, the scalar reference first (the tests compare them).
@@ -123,8 +133,8 @@ impl LeafAdmit {
         keep_smallest_scalar(words, n, k, scratch)
     }
 
-    /// Lowers each `bounds[j]` to `widen(r + |p_j - q|)` where that is smaller (`widen(x) = x
-    /// (1 + 1e-4) + 1e-6`, the whole-cloud search's rounding margin), for the points `p_j`
+    /// Lowers each `bounds[j]` to `(r + |p_j - q|) * WIDEN_SCALE + WIDEN_MARGIN` where that is
+    /// smaller (the whole-cloud search's rounding margin), for the points `p_j`
     /// (coordinate arrays `[xs, ys, zs]`): an answered query's k-th distance `r` bounds the later
     /// queries of its group (nothing when the lengths differ).
     #[inline(always)]
@@ -233,7 +243,7 @@ fn tighten_bounds_scalar(bounds: &mut [f32], [xs, ys, zs]: [&[f32]; 3], q: [f32;
     for (((b, &x), &y), &z) in bounds.iter_mut().zip(xs).zip(ys).zip(zs) {
         let (dx, dy, dz) = (x - q[0], y - q[1], z - q[2]);
         let reach = r + (dx * dx + dy * dy + dz * dz).sqrt();
-        *b = b.min(reach * (1.0 + 1e-4) + 1e-6);
+        *b = b.min(reach * WIDEN_SCALE + WIDEN_MARGIN);
     }
 }
 
