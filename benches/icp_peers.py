@@ -8,6 +8,9 @@ Cases: the Velodyne pair (0.25 and 0.1 m voxels), the bunny, and consecutive clo
 disparity + cloud stages from a KITTI pair and a slam-sim lateral pair (ground-truth relative poses).
 Each cell reports the median over the passes and, as "fastest", each library's fastest call over all
 passes (this shared machine only ever adds time, so that ratio holds still when load comes in bursts).
+Open3D (0.20, TBB) runs its registration on every core it may use and has no thread setting, so its
+calls run in a child process held to 1 or 2 cores by its CPU affinity; the child checks that its calls
+used about that many cores (CPU time / wall time) and the table prints that figure.
 Usage: python3 benches/icp_peers.py [--data DIR] [--repeat 5] [--rounds 3] [--basin 100] [--only kitti-stereo,...]
 """
 import argparse, json, os, subprocess, sys, tempfile, time
@@ -74,6 +77,43 @@ def open3d_align(src_pts, tgt_pts, voxel, kind, max_corr, init):
         est = o3d.pipelines.registration.TransformationEstimationPointToPoint()
     return o3d.pipelines.registration.registration_icp(s, t, max_corr, init, est, crit).transformation
 
+def open3d_worker(spec_path):
+    """Child process: times the Open3D calls listed in `spec_path` (JSON) and prints, as JSON, per
+    call its median and fastest ms, its transform and the CPU time / wall time of all its calls."""
+    with open(spec_path) as f:
+        jobs = json.load(f)
+    clouds = {}
+    out = []
+    for n, job in enumerate(jobs):
+        for path in (job["src"], job["tgt"]):
+            if path not in clouds:
+                clouds[path] = load(path)
+        sp, tp = clouds[job["src"]], clouds[job["tgt"]]
+        init = np.array(job["init"]).reshape(4, 4)
+        if n == 0:
+            # Untimed: the first call also starts Open3D's thread pool.
+            open3d_align(sp, tp, job["voxel"], job["kind"], job["max_corr"], init)
+        wall0, cpu0 = time.perf_counter(), time.process_time()
+        ms, fast, t = median_ms(lambda: open3d_align(sp, tp, job["voxel"], job["kind"], job["max_corr"], init), job["repeat"])
+        cores = (time.process_time() - cpu0) / (time.perf_counter() - wall0)
+        out.append({"ms": ms, "fastest": fast, "transform": t.reshape(-1).tolist(), "cores": cores})
+    print(json.dumps(out))
+
+def run_open3d(jobs, threads):
+    """The Open3D calls `jobs` timed in a child process held to `threads` cores."""
+    cpus = sorted(os.sched_getaffinity(0))[:threads]
+    if len(cpus) < threads:
+        raise SystemExit(f"Open3D on {threads} threads needs {threads} cores, this process may use {len(cpus)}")
+    with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
+        json.dump(jobs, f)
+        spec = f.name
+    try:
+        text = subprocess.check_output([sys.executable, os.path.abspath(__file__), "--open3d-worker", spec],
+                                       preexec_fn=lambda: os.sched_setaffinity(0, cpus))
+    finally:
+        os.unlink(spec)
+    return json.loads(text)
+
 def bunny_reference():
     # p000 = R(q)^T p045 + t  (data README)
     q = [0.00548449, -0.294635, -0.0038555, 0.955586]
@@ -114,17 +154,26 @@ def stereo_pair_case(name, folder, rig, frame, voxel, max_corr, out_dir, max_dep
     init = np.linalg.inv(poses[frame - 1]) @ poses[frame]
     return (name, tuple(paths), voxel, max_corr, init, ref)
 
-def measure_round(cases, repeat, rows):
-    """One pass over every cell, appending one row per library and cell to `rows`."""
+METHODS = [("p2p_svd", "ICP", "p2p"), ("p2p_gn", "ICP", None), ("plane", "PLANE_ICP", "plane"), ("gicp", "GICP", None)]
+
+def measure_round(cases, repeat, rows, cores):
+    """One pass over every cell, appending one row per library and cell to `rows` (and the cores
+    Open3D's calls used, per thread count, to `cores`)."""
     for name, (src, tgt), voxel, max_corr, init, ref in cases:
         sp, tp = load(src), load(tgt)
-        for method, sg_kind, o3d_kind in [("p2p_svd", "ICP", "p2p"), ("p2p_gn", "ICP", None), ("plane", "PLANE_ICP", "plane"), ("gicp", "GICP", None)]:
+        jobs = [{"src": src, "tgt": tgt, "voxel": voxel, "kind": kind, "max_corr": max_corr,
+                 "init": init.reshape(-1).tolist(), "repeat": repeat} for _, _, kind in METHODS if kind]
+        o3d = {threads: dict(zip([kind for _, _, kind in METHODS if kind], run_open3d(jobs, threads))) for threads in (1, 2)}
+        for threads, results in o3d.items():
+            cores.setdefault(threads, []).extend(r["cores"] for r in results.values())
+        for method, sg_kind, o3d_kind in METHODS:
             for threads in (1, 2):
                 base, fast, t = median_ms(lambda: small_gicp_align(sp, tp, voxel, sg_kind, threads, max_corr, init), repeat)
                 rows.append((name, voxel, method, "small_gicp", threads, base, 1.0, *rot_trans_error(t, ref), fast))
-                if o3d_kind and threads == 1:
-                    ms, ms_fast, t = median_ms(lambda: open3d_align(sp, tp, voxel, o3d_kind, max_corr, init), repeat)
-                    rows.append((name, voxel, method, "open3d", 1, ms, ms / base, *rot_trans_error(t, ref), ms_fast))
+                if o3d_kind:
+                    r = o3d[threads][o3d_kind]
+                    t = np.array(r["transform"]).reshape(4, 4)
+                    rows.append((name, voxel, method, "open3d", threads, r["ms"], r["ms"] / base, *rot_trans_error(t, ref), r["fastest"]))
                 for approx in (False, True):
                     ms, ms_fast, ts = run_ours(src, tgt, voxel, method, threads, repeat, max_corr, init, approx)
                     rows.append((name, voxel, method, "ours-approx" if approx else "ours", threads, ms, ms / base,
@@ -137,7 +186,11 @@ def main():
     ap.add_argument("--rounds", type=int, default=3, help="passes over the table; each cell reports the medians")
     ap.add_argument("--basin", type=int, default=100)
     ap.add_argument("--only", default="", help="comma-separated datasets to time (velodyne, bunny, kitti-stereo, sim-lateral)")
+    ap.add_argument("--open3d-worker", metavar="SPEC", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.open3d_worker:
+        open3d_worker(args.open3d_worker)
+        return
     subprocess.check_call(["cargo", "build", "--release", "-q", "-p", "slam-icp", "--example", "register_bench"], cwd=ROOT)
     subprocess.check_call(["cargo", "build", "--release", "-q", "--bin", "slam-rs"], cwd=ROOT)
     vel = os.path.join(args.data, "clouds", "velodyne_pair")
@@ -164,9 +217,9 @@ def main():
         print(f"{os.path.basename(files[0])}: {len(load(files[0]))} points, {os.path.basename(files[1])}: {len(load(files[1]))}")
     if args.only:
         cases = [c for c in cases if c[0] in args.only.split(",")]
-    rows = []
+    rows, cores = [], {}
     for _ in range(args.rounds):
-        measure_round(cases, args.repeat, rows)
+        measure_round(cases, args.repeat, rows, cores)
     # One row per cell: the median over the rounds of its time and of its ratio (each ratio
     # taken within its round, so that a burst of load on this shared machine hits both sides).
     mid = lambda xs: sorted(xs)[len(xs) // 2]
@@ -185,6 +238,20 @@ def main():
     for r in rows:
         print(f"| {r[0]} | {r[1]} | {r[2]} | {r[3]} | {r[4]} | {r[5]:.1f} | {r[6]:.2f} | {r[9]:.1f} | {r[10]:.2f} "
               f"| {r[7]:.4f} | {r[8]:.4f} |")
+
+    # Ours against Open3D on the same number of cores: Open3D's time over ours within each round,
+    # the median of those, and the ratio of the fastest calls.
+    used = ", ".join(f"held to {n}: {min(c):.2f}-{max(c):.2f}" for n, c in sorted(cores.items()))
+    print(f"\nOpen3D against ours on the same cores (cores its calls used, CPU time / wall time, {used})")
+    print("| dataset | voxel m | method | threads | ours ms | Open3D ms | Open3D / ours | fastest: Open3D / ours |")
+    print("|---|---|---|---|---|---|---|---|")
+    for key, rs in cells.items():
+        if key[3] != "open3d":
+            continue
+        ours = cells[(*key[:3], "ours", key[4])]
+        speedup = mid([o[5] / u[5] for o, u in zip(rs, ours)])
+        print(f"| {key[0]} | {key[1]} | {key[2]} | {key[4]} | {mid([u[5] for u in ours]):.1f} | {mid([o[5] for o in rs]):.1f} "
+              f"| {speedup:.2f} | {fastest[key] / fastest[(*key[:3], 'ours', key[4])]:.2f} |")
 
     if args.basin <= 0:
         return
