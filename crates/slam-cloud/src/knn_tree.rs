@@ -178,6 +178,9 @@ impl KnnBuffer {
 /// The best candidates a tree search keeps: the bound a candidate must beat, and how one that
 /// beats it is taken in.
 trait Candidates {
+    /// Whether only the single nearest candidate is kept (a leaf then offers its nearest point
+    /// alone).
+    const SINGLE: bool = false;
     /// Squared distance a candidate must beat.
     fn worst(&self) -> f32;
     /// Takes in a candidate nearer than [`Candidates::worst`].
@@ -204,6 +207,8 @@ struct NearestOne {
 }
 
 impl Candidates for NearestOne {
+    const SINGLE: bool = true;
+
     #[inline]
     fn worst(&self) -> f32 {
         self.distance_sq
@@ -690,6 +695,15 @@ impl KnnTree {
             return;
         };
         let mut worst = buf.worst();
+        if B::SINGLE && path != LeafAdmit::Scalar {
+            // Its nearest point is all a leaf can give a 1-NN search; the first of equal ones,
+            // as offering every point in turn would keep.
+            let (d, j) = path.leaf_nearest([xs, ys, zs], q);
+            if d < worst {
+                buf.insert(d, (start + j) as u32);
+            }
+            return;
+        }
         if path == LeafAdmit::Scalar {
             // The portable loop offers every point in turn (a mask and its bit loop cost more
             // than they save without vector compares).

@@ -129,6 +129,22 @@ pub(super) unsafe fn leaf_below([xs, ys, zs]: [&[f32]; 3], q: [f32; 3], limit: f
     (dist, u32::from(below))
 }
 
+/// AVX-512F path of [`super::LeafAdmit::leaf_nearest`]: the smallest lane by a reduction, and
+/// the first lane holding it.
+///
+/// # Safety
+/// The CPU must support AVX-512F; `xs`, `ys`, `zs` hold the same number of floats, 1 to
+/// [`LEAF_SIZE`].
+#[target_feature(enable = "avx512f,popcnt,bmi1")]
+#[inline]
+pub(super) unsafe fn leaf_nearest([xs, ys, zs]: [&[f32]; 3], q: [f32; 3]) -> (f32, usize) {
+    // SAFETY: the caller's guarantees are this function's.
+    let (d, lanes) = unsafe { leaf_distances(xs, ys, zs, q) };
+    let least = _mm512_mask_reduce_min_ps(lanes, d);
+    let at = _mm512_mask_cmp_ps_mask(lanes, d, _mm512_set1_ps(least), _CMP_EQ_OQ);
+    (least, (u32::from(at).trailing_zeros() as usize).min(LEAF_SIZE))
+}
+
 /// AVX-512F path of [`super::LeafAdmit::keep_smallest`]: every word's rank (how many words are
 /// smaller) counted against all words at once, then the words of rank below `k` compressed to
 /// the front in order.

@@ -115,6 +115,32 @@ impl LeafAdmit {
         }
     }
 
+    /// The nearest of a leaf's points to `q` (coordinate arrays `[xs, ys, zs]`, at most
+    /// [`LEAF_SIZE`]): its squared distance and position, the first of equal ones (infinity and
+    /// [`LEAF_SIZE`] for an empty leaf or lengths that differ). Every path gives the same.
+    #[inline(always)]
+    pub(crate) fn leaf_nearest(self, [xs, ys, zs]: [&[f32]; 3], q: [f32; 3]) -> (f32, usize) {
+        let n = xs.len();
+        if n == 0 || n > LEAF_SIZE || ys.len() != n || zs.len() != n {
+            return (f32::INFINITY, LEAF_SIZE);
+        }
+        match self {
+            Self::Scalar => {
+                let dist = leaf_distances(xs, ys, zs, q);
+                dist.iter().take(n).enumerate().fold(
+                    (f32::INFINITY, LEAF_SIZE),
+                    |best, (j, &d)| {
+                        if d < best.0 { (d, j) } else { best }
+                    },
+                )
+            }
+            // SAFETY: `detect` chose this path only where the CPU has AVX-512F, and the
+            // lengths were checked above.
+            #[cfg(target_arch = "x86_64")]
+            Self::Avx512 => unsafe { avx512::leaf_nearest([xs, ys, zs], q) },
+        }
+    }
+
     /// Moves the `k` smallest of the first `n` words of `words` to its front, in their order
     /// there, and returns the largest of them (`scratch`: a buffer the scalar path copies the
     /// words into); `None`, with nothing moved, for `k == 0` or `k > n`. The words must be
@@ -467,6 +493,34 @@ mod tests {
         let mut bounds = vec![1.0f32; 3];
         LeafAdmit::detect().tighten_bounds(&mut bounds, [&[0.0; 2], &[0.0; 3], &[0.0; 3]], [0.0; 3], 0.0);
         assert_eq!(bounds, [1.0; 3], "mismatched lengths leave the bounds");
+    }
+
+    /// Every path picks the same nearest point of a leaf, the first of equal ones, as the
+    /// scalar reference does: every leaf length, random points, duplicates and ties.
+    #[test]
+    fn every_path_finds_the_nearest_point_of_a_leaf_the_scalar_path_finds() {
+        let mut rng = ChaCha8Rng::seed_from_u64(23);
+        for round in 0..3000 {
+            let n = 1 + round % LEAF_SIZE;
+            let coordinate = |rng: &mut ChaCha8Rng| -> Vec<f32> {
+                (0..n)
+                    .map(|_| if round % 3 == 0 { rng.random_range(0..3) as f32 } else { rng.random_range(-5.0..5.0) })
+                    .collect()
+            };
+            let (xs, ys, zs) = (coordinate(&mut rng), coordinate(&mut rng), coordinate(&mut rng));
+            let q = [rng.random_range(-6.0..6.0), rng.random_range(-6.0..6.0), rng.random_range(-6.0..6.0)];
+            let want = LeafAdmit::Scalar.leaf_nearest([&xs, &ys, &zs], q);
+            assert!(want.1 < n, "round {round}: a nearest point");
+            for path in LeafAdmit::available() {
+                let got = path.leaf_nearest([&xs, &ys, &zs], q);
+                assert_eq!(got, want, "round {round}: {path:?}");
+            }
+        }
+        for path in LeafAdmit::available() {
+            let empty: [&[f32]; 3] = [&[], &[], &[]];
+            assert_eq!(path.leaf_nearest(empty, [0.0; 3]), (f32::INFINITY, LEAF_SIZE));
+            assert_eq!(path.leaf_nearest([&[1.0, 2.0], &[0.0], &[0.0, 1.0]], [0.0; 3]), (f32::INFINITY, LEAF_SIZE));
+        }
     }
 
     #[test]
