@@ -778,15 +778,17 @@ impl KnnTree {
                     break;
                 }
                 let (near, (far, far_dist, far_offsets)) = n.sides(q, min_dist, offsets);
-                if far_dist < buf.worst() {
-                    match stack.get_mut(depth) {
-                        Some(slot) => {
-                            *slot = (far, far_dist, far_offsets);
-                            depth += 1;
-                        }
-                        // Deeper than any balanced tree gets; recurse instead of dropping it.
-                        None => self.search_from(far, q, far_dist, far_offsets, buf),
+                let keep = far_dist < buf.worst();
+                match stack.get_mut(depth) {
+                    // Written either way, kept only when it may hold a better point (no branch
+                    // on that coin flip).
+                    Some(slot) => {
+                        *slot = (far, far_dist, far_offsets);
+                        depth += usize::from(keep);
                     }
+                    // Deeper than any balanced tree gets; recurse instead of dropping it.
+                    None if keep => self.search_from(far, q, far_dist, far_offsets, buf),
+                    None => {}
                 }
                 node = near;
             }
