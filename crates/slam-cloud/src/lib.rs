@@ -28,4 +28,4 @@ pub use outliers::{
 pub use point_cloud::{PointCloud, PointRef};
 pub use sampling::{random_indices, random_sample, uniform_indices, uniform_sample};
 pub use speckle::{SpeckleFilter, remove_disparity_speckles, speckle_keep_mask};
-pub use voxel::{VoxelMode, occupied_voxel_count, voxel_downsample, voxel_downsample_on_grid};
+pub use voxel::{VoxelMode, occupied_voxel_count, voxel_centroids, voxel_downsample, voxel_downsample_on_grid};

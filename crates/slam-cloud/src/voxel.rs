@@ -307,6 +307,14 @@ pub fn voxel_downsample(cloud: &PointCloud, voxel_m: f32, mode: VoxelMode) -> Re
     downsample_by_ids(cloud, &ids, n_voxels, mode)
 }
 
+/// The centroid of each occupied cube of edge `voxel_m` metres, in the order the cubes are
+/// first hit: the positions [`voxel_downsample`] gives in [`VoxelMode::Centroid`], without
+/// reading or merging any other attribute. Non-finite points are skipped.
+pub fn voxel_centroids(positions: &[Point3<f32>], voxel_m: f32) -> Result<Vec<Point3<f32>>> {
+    let (ids, n_voxels) = voxel_ids(positions, voxel_m)?;
+    Ok(position_centroids(positions, &ids, n_voxels).0)
+}
+
 /// [`voxel_downsample`] on the voxels of another frame: a point `p` falls into the cube of
 /// `grid_from_cloud * p`, and the output stays in `cloud`'s own frame.
 ///
@@ -343,10 +351,11 @@ fn downsample_by_ids(cloud: &PointCloud, ids: &[u32], n_voxels: usize, mode: Vox
     }
 }
 
-fn centroids(cloud: &PointCloud, ids: &[u32], n_voxels: usize) -> PointCloud {
+/// The mean position of each voxel id's points, and each id's point count.
+fn position_centroids(positions: &[Point3<f32>], ids: &[u32], n_voxels: usize) -> (Vec<Point3<f32>>, Vec<u32>) {
     let mut counts = vec![0u32; n_voxels];
     let mut sums = vec![[0f64; 3]; n_voxels];
-    for (p, &id) in cloud.positions.iter().zip(ids) {
+    for (p, &id) in positions.iter().zip(ids) {
         if let (Some(c), Some(s)) = (counts.get_mut(id as usize), sums.get_mut(id as usize)) {
             *c += 1;
             s[0] += f64::from(p.x);
@@ -354,7 +363,7 @@ fn centroids(cloud: &PointCloud, ids: &[u32], n_voxels: usize) -> PointCloud {
             s[2] += f64::from(p.z);
         }
     }
-    let positions = sums
+    let centroids = sums
         .iter()
         .zip(&counts)
         .map(|(s, &c)| {
@@ -362,6 +371,11 @@ fn centroids(cloud: &PointCloud, ids: &[u32], n_voxels: usize) -> PointCloud {
             Point3::new((s[0] * inv) as f32, (s[1] * inv) as f32, (s[2] * inv) as f32)
         })
         .collect();
+    (centroids, counts)
+}
+
+fn centroids(cloud: &PointCloud, ids: &[u32], n_voxels: usize) -> PointCloud {
+    let (positions, counts) = position_centroids(&cloud.positions, ids, n_voxels);
     let colors = cloud.colors.as_ref().map(|colors| {
         let mut acc = vec![[0u32; 3]; n_voxels];
         for (col, &id) in colors.iter().zip(ids) {
@@ -560,6 +574,19 @@ mod tests {
             assert_eq!(count, reference(&finite, voxel).len(), "voxel {voxel}: a NaN point occupies none");
         }
         assert!(occupied_voxel_count(&cloud.positions, 0.0).is_err());
+    }
+
+    #[test]
+    fn voxel_centroids_are_the_downsampled_positions() {
+        let mut cloud = random_cloud(4_000, 12);
+        cloud.positions.push(Point3::new(0.0, f32::INFINITY, 1.0));
+        cloud.colors.as_mut().unwrap().push([1, 2, 3]);
+        for voxel in [0.05, 0.25, 1.0] {
+            let full = voxel_downsample(&cloud, voxel, VoxelMode::Centroid).unwrap();
+            assert_eq!(voxel_centroids(&cloud.positions, voxel).unwrap(), full.positions, "voxel {voxel}");
+        }
+        assert!(voxel_centroids(&cloud.positions, -1.0).is_err());
+        assert_eq!(voxel_centroids(&[], 0.1).unwrap(), Vec::new());
     }
 
     #[test]

@@ -151,9 +151,19 @@ fn radix_sorted(pairs: Vec<(u64, usize)>) -> Vec<(u64, usize)> {
     from
 }
 
-fn downsample(cloud: &PointCloud, voxel_m: f32) -> Result<PointCloud> {
-    slam_cloud::voxel::voxel_downsample(cloud, voxel_m, slam_cloud::voxel::VoxelMode::Centroid)
-        .map_err(|e| Error::Cloud(e.to_string()))
+/// `cloud` downsampled on voxels of `voxel_m`, with the attributes a level prepared with
+/// `settings` reads: colours for the colour terms, the cloud's own normals and covariances
+/// where it takes them (see [`Level::new`]); a level that reads none gets the voxels'
+/// centroids alone (no attribute merged or copied).
+fn downsample(cloud: &PointCloud, voxel_m: f32, settings: &PrepareSettings) -> Result<PointCloud> {
+    let reads_attributes = ((settings.colour || settings.photometric) && cloud.colors.is_some())
+        || (settings.normals && !settings.covariances && cloud.normals.is_some() && cloud.covariances.is_some());
+    let downsampled = if reads_attributes {
+        slam_cloud::voxel::voxel_downsample(cloud, voxel_m, slam_cloud::voxel::VoxelMode::Centroid)
+    } else {
+        slam_cloud::voxel::voxel_centroids(&cloud.positions, voxel_m).map(PointCloud::from_positions)
+    };
+    downsampled.map_err(|e| Error::Cloud(e.to_string()))
 }
 
 impl Level {
@@ -259,7 +269,7 @@ impl PreparedCloud {
         };
         let finest_cloud;
         let finest = if base_voxel > 0.0 {
-            finest_cloud = downsample(cloud, base_voxel)?;
+            finest_cloud = downsample(cloud, base_voxel, settings)?;
             &finest_cloud
         } else {
             cloud
@@ -269,7 +279,7 @@ impl PreparedCloud {
         factors.sort_by(|a, b| a.total_cmp(b));
         let reference = if base_voxel > 0.0 { base_voxel } else { 0.01 };
         for f in factors {
-            let coarse = downsample(cloud, reference * f)?;
+            let coarse = downsample(cloud, reference * f, settings)?;
             if coarse.len() < MIN_POINTS {
                 break;
             }
