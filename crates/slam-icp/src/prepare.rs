@@ -103,10 +103,10 @@ fn morton_key(p: &Point3<f32>, min: &Point3<f32>, inv_cell: f32) -> u64 {
 }
 
 fn morton_sorted(cloud: &PointCloud, cell_m: f32) -> PointCloud {
-    let mut min = Point3::new(f32::MAX, f32::MAX, f32::MAX);
-    for p in &cloud.positions {
-        min = min.inf(p);
-    }
+    let min = cloud
+        .positions
+        .iter()
+        .fold(Point3::new(f32::MAX, f32::MAX, f32::MAX), |m, p| Point3::new(m.x.min(p.x), m.y.min(p.y), m.z.min(p.z)));
     let inv = 1.0 / cell_m.max(1e-6);
     let keyed: Vec<(u64, usize)> =
         cloud.positions.iter().enumerate().map(|(i, p)| (morton_key(p, &min, inv), i)).collect();
@@ -251,13 +251,9 @@ impl PreparedCloud {
         check_lengths(cloud, what)?;
         let filtered = finite_only(cloud, what)?;
         let cloud = filtered.as_ref().unwrap_or(cloud);
-        let mut min = Point3::new(f32::MAX, f32::MAX, f32::MAX);
-        let mut max = Point3::new(f32::MIN, f32::MIN, f32::MIN);
-        for p in &cloud.positions {
-            min = min.inf(p);
-            max = max.sup(p);
-        }
-        if (max - min).norm() <= 0.0 {
+        // All at one spot (a real cloud differs within its first few points).
+        let first = cloud.positions.first().copied();
+        if cloud.positions.iter().all(|p| Some(*p) == first) {
             return Err(Error::CoincidentPoints { what });
         }
         let base_voxel = match settings.voxel_m {
