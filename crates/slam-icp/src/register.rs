@@ -408,9 +408,8 @@ fn iterate(
     ws.limits = (d2_limit, hs_limit);
     ws.pose = *t;
     // Pass 2: rejection and accumulation.
-    let accumulate = |ci: usize, pairs: &[Pair], nrm: &mut Normal, info: &mut Normal, mom: &mut PairMoments| {
+    let accumulate = |ci: usize, pairs: &[Pair], nrm: &mut Normal, mom: &mut PairMoments| {
         *nrm = Normal::default();
-        *info = Normal::default();
         *mom = PairMoments::default();
         for (j, pair) in pairs.iter().enumerate() {
             if pair.target == NO_MATCH || pair.dist2 > d2_limit || pair.hs_diff > hs_limit {
@@ -467,31 +466,26 @@ fn iterate(
             if let Some((r, g)) = inp.photometric.and_then(|ph| ph.residual(i, ti, &e)) {
                 nrm.add_plane(&moved, &g, r, w * photometric_weight * photometric_kernel.weight(r * r));
             }
-            if method == Method::PointToPointSvd {
-                info.add_point(&moved, &e, 1.0);
-            }
         }
     };
     ws.pairs
         .par_chunks(CHUNK)
         .zip(ws.normals.par_iter_mut())
-        .zip(ws.info.par_iter_mut())
         .zip(ws.moments.par_iter_mut())
         .enumerate()
-        .for_each(|(ci, (((pairs, nrm), info), mom))| accumulate(ci, pairs, nrm, info, mom));
+        .for_each(|(ci, ((pairs, nrm), mom))| accumulate(ci, pairs, nrm, mom));
 
     let mut total = Normal::default();
-    let mut info = Normal::default();
     let mut moments = PairMoments::default();
-    for ((n, i), m) in ws.normals.iter().zip(&ws.info).zip(&ws.moments) {
+    for (n, m) in ws.normals.iter().zip(&ws.moments) {
         total.merge(n);
-        info.merge(i);
         moments.merge(m);
     }
+    // The closed form needs no information; the registration takes it from the last pairs.
     let (t_new, info_h, ok) = match method {
         Method::PointToPointSvd => match moments.solve() {
-            Some(tn) => (tn, info.symmetric_h(), true),
-            None => (*t, info.symmetric_h(), false),
+            Some(tn) => (tn, Matrix6::zeros(), true),
+            None => (*t, Matrix6::zeros(), false),
         },
         _ => {
             let mut h = total.symmetric_h();
@@ -511,26 +505,61 @@ fn iterate(
     IterationOutcome { t_new, energy, stats: total, info: info_h, ok }
 }
 
-/// Unweighted point-to-plane information `sum J^T J` of the last iteration's inlier pairs
-/// (sees sliding directions that point-to-point and GICP information hide).
-fn plane_information(inp: &Inputs<'_>, s: &RegistrationSettings, ws: &mut Workspace) -> Option<Matrix6<f64>> {
-    let normals = inp.tgt.normals.as_deref()?;
+/// Which unweighted information [`pair_information`] sums.
+#[derive(Clone, Copy, PartialEq)]
+enum PairInformation {
+    /// Point-to-plane on the target's normals (sees sliding directions that point-to-point and
+    /// GICP information hide).
+    Plane,
+    /// Point-to-point, over the pairs the iteration accumulated (the normal-angle test
+    /// included): the closed-form method's information.
+    Point,
+}
+
+/// Unweighted information `sum J^T J` of the last correspondence search's inlier pairs (`ws`:
+/// its pairs, limits and pose); `None` for the plane kind on a target without normals.
+fn pair_information(
+    inp: &Inputs<'_>,
+    s: &RegistrationSettings,
+    ws: &mut Workspace,
+    kind: PairInformation,
+) -> Option<Matrix6<f64>> {
+    let normals = inp.tgt.normals.as_deref();
+    if kind == PairInformation::Plane && normals.is_none() {
+        return None;
+    }
     let (d2_limit, hs_limit) = ws.limits;
     let t = ws.pose;
     let r = *t.rotation.to_rotation_matrix().matrix();
     let stride = s.sampling_stride;
-    let src_pts = &inp.src.points;
+    let (src_pts, tgt_pts) = (&inp.src.points, &inp.tgt.points);
+    let cos_limit = s.rejection.normal_max_angle_rad.map(|a| a.cos() as f64);
     ws.pairs.par_chunks(CHUNK).zip(ws.info.par_iter_mut()).enumerate().for_each(|(ci, (pairs, info))| {
         *info = Normal::default();
         for (j, pair) in pairs.iter().enumerate() {
             if pair.target == NO_MATCH || pair.dist2 > d2_limit || pair.hs_diff > hs_limit {
                 continue;
             }
-            let (Some(q), Some(n)) = (src_pts.get((ci * CHUNK + j) * stride), normals.get(pair.target as usize)) else {
-                continue;
-            };
+            let (i, ti) = ((ci * CHUNK + j) * stride, pair.target as usize);
+            let Some(q) = src_pts.get(i) else { continue };
             let moved = r * q.coords.cast::<f64>() + t.translation.vector;
-            info.add_plane(&moved, &n.cast::<f64>(), 0.0, 1.0);
+            match kind {
+                PairInformation::Plane => {
+                    if let Some(n) = normals.and_then(|v| v.get(ti)) {
+                        info.add_plane(&moved, &n.cast::<f64>(), 0.0, 1.0);
+                    }
+                }
+                PairInformation::Point => {
+                    let Some(p) = tgt_pts.get(ti) else { continue };
+                    if let (Some(limit), Some(sn), Some(tn)) = (cos_limit, inp.src_normals, inp.tgt_normals) {
+                        let (Some(a), Some(b)) = (sn.get(i), tn.get(ti)) else { continue };
+                        if (r * a.cast::<f64>()).dot(&b.cast::<f64>()).abs() < limit {
+                            continue;
+                        }
+                    }
+                    info.add_point(&moved, &(moved - p.coords.cast::<f64>()), 1.0);
+                }
+            }
         }
     });
     let mut total = Normal::default();
@@ -568,6 +597,7 @@ pub fn register_with_workspace(
     let mut converged = false;
     let mut last: Option<(Normal, Matrix6<f64>, usize)> = None;
     let mut plane_info = None;
+    let mut point_info = None;
     let finest_voxel = source.finest().voxel_m.max(target.finest().voxel_m);
     for level in (0..levels).rev() {
         let (Some(src), Some(tgt)) = (source.levels().get(level), target.levels().get(level)) else { continue };
@@ -584,6 +614,8 @@ pub fn register_with_workspace(
         let mut plain_step: Option<Isometry3<f64>> = None;
         let mut accepted_energy = f64::INFINITY;
         let mut last_jump: Option<Isometry3<f64>> = None;
+        // The pose and search mode of the last accepted iteration.
+        let (mut accepted_pose, mut approx_searched) = (t, false);
         for it in 0..settings.max_iterations {
             let approx = settings.approximate_nn && it >= 2;
             let out = iterate(&inputs, settings, workspace, &t, initial_guess, max_corr, approx);
@@ -599,6 +631,7 @@ pub fn register_with_workspace(
             }
             accepted_energy = out.energy;
             last = Some((out.stats, out.info, samples));
+            (accepted_pose, approx_searched) = (t, approx);
             if !out.ok {
                 break;
             }
@@ -627,11 +660,22 @@ pub fn register_with_workspace(
         if let Some(plain) = plain_step {
             t = plain;
         }
-        if level == 0 && settings.method != Method::PointToPlane && last.is_some() {
-            plane_info = plane_information(&inputs, settings, workspace);
+        if level == 0 && last.is_some() {
+            // The information of the last accepted search's pairs: searched again when a
+            // rejected extrapolation searched after it.
+            if workspace.pose != accepted_pose {
+                iterate(&inputs, settings, workspace, &accepted_pose, initial_guess, max_corr, approx_searched);
+            }
+            if settings.method != Method::PointToPlane {
+                plane_info = pair_information(&inputs, settings, workspace, PairInformation::Plane);
+            }
+            if settings.method == Method::PointToPointSvd {
+                point_info = pair_information(&inputs, settings, workspace, PairInformation::Point);
+            }
         }
     }
     let (stats, information, samples) = last.unwrap_or((Normal::default(), Matrix6::zeros(), 1));
+    let information = point_info.unwrap_or(information);
     let n = stats.inliers.max(1) as f64;
     let centroid = stats.point_sum / n;
     let rms_radius = (stats.point_sq_sum / n - centroid.norm_squared()).max(0.0).sqrt();
@@ -696,6 +740,39 @@ mod tests {
             })
             .collect();
         PointCloud { positions, ..PointCloud::default() }
+    }
+
+    #[test]
+    fn the_closed_form_reports_the_point_to_point_information_of_its_pairs() {
+        // Taken from the last search's pairs after the loop (not summed every iteration): at
+        // convergence it is sum J^T J over every source point and its nearest target point.
+        let target_cloud = surface(40);
+        let truth = Isometry3::new(Vector3::new(0.02, -0.01, 0.01), Vector3::new(0.01, 0.02, -0.02));
+        let mut source_cloud = target_cloud.clone();
+        source_cloud.transform(&truth.inverse());
+        let prep = PrepareSettings { colour: false, normals: false, covariances: false, ..PrepareSettings::default() };
+        let (source, target) =
+            (PreparedCloud::new(&source_cloud, &prep).unwrap(), PreparedCloud::new(&target_cloud, &prep).unwrap());
+        let s = RegistrationSettings {
+            method: Method::PointToPointSvd,
+            max_iterations: 100,
+            rotation_eps_rad: 1e-12,
+            translation_eps_m: 1e-12,
+            ..RegistrationSettings::default()
+        };
+        let reg = register(&source, &target, &Isometry3::identity(), &s).unwrap();
+        assert!(reg.converged);
+        let t: Isometry3<f32> = nalgebra::convert(reg.T_target_source);
+        let mut want = Normal::default();
+        for q in source.points() {
+            let moved = t * q;
+            let nearest = target.points().iter().min_by(|a, b| (*a - moved).norm().total_cmp(&(*b - moved).norm()));
+            let (moved, p) = (moved.coords.cast::<f64>(), nearest.unwrap().coords.cast::<f64>());
+            want.add_point(&moved, &(moved - p), 1.0);
+        }
+        let want = want.symmetric_h();
+        assert!((reg.information - want).norm() < 1e-6 * want.norm(), "{} against {}", reg.information, want);
+        assert_eq!(reg.inlier_count, source.len());
     }
 
     #[test]
