@@ -742,14 +742,21 @@ mod tests {
         PointCloud { positions, ..PointCloud::default() }
     }
 
+    /// `(source, target)`: the surface of `n x n` points as the target, and the source that
+    /// `truth` (`T_target_source`) moves onto it.
+    fn surface_pair(n: usize, truth: &Isometry3<f64>) -> (PointCloud, PointCloud) {
+        let target = surface(n);
+        let mut source = target.clone();
+        source.transform(&truth.inverse());
+        (source, target)
+    }
+
     #[test]
     fn the_closed_form_reports_the_point_to_point_information_of_its_pairs() {
         // Taken from the last search's pairs after the loop (not summed every iteration): at
         // convergence it is sum J^T J over every source point and its nearest target point.
-        let target_cloud = surface(40);
         let truth = Isometry3::new(Vector3::new(0.02, -0.01, 0.01), Vector3::new(0.01, 0.02, -0.02));
-        let mut source_cloud = target_cloud.clone();
-        source_cloud.transform(&truth.inverse());
+        let (source_cloud, target_cloud) = surface_pair(40, &truth);
         let prep = PrepareSettings { colour: false, normals: false, covariances: false, ..PrepareSettings::default() };
         let (source, target) =
             (PreparedCloud::new(&source_cloud, &prep).unwrap(), PreparedCloud::new(&target_cloud, &prep).unwrap());
@@ -779,10 +786,8 @@ mod tests {
     fn neighbour_lists_leave_every_registration_unchanged() {
         // The lists (with their k-NN tree for what they cannot prove) only spare searches of
         // kiddo's tree: the same pairs, so the same poses bit for bit.
-        let target_cloud = surface(60);
         let truth = Isometry3::new(Vector3::new(0.03, -0.02, 0.01), Vector3::new(0.02, 0.03, -0.04));
-        let mut source_cloud = target_cloud.clone();
-        source_cloud.transform(&truth.inverse());
+        let (source_cloud, target_cloud) = surface_pair(60, &truth);
         let prep = PrepareSettings { colour: false, ..PrepareSettings::default() };
         let source = PreparedCloud::new(&source_cloud, &prep).unwrap();
         let with_lists = PreparedCloud::new(&target_cloud, &prep).unwrap();
