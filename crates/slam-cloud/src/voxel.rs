@@ -237,29 +237,84 @@ impl VoxelKeyer {
         inside
     }
 
-    /// [`Self::keys_into`] on AVX2, for a grid origin within 2^30 voxels of zero: the floor is
-    /// one rounding instruction there and the conversion goes through `i32`, which is exact for
-    /// every point within 2^31 voxels; a point beyond saturates, lands outside the grid (the
-    /// origin being within 2^30) and is reported outside, as the scalar keys would.
+    /// [`Self::keys_into`] on AVX2, for a grid origin within 2^30 voxels of zero: eight points
+    /// at a time, the floor one rounding instruction and the conversion through `i32`, which is
+    /// exact for every point within 2^31 voxels; a point beyond saturates to the `i32` bound of
+    /// its sign (as `as i32` does), lands outside the grid (the origin being within 2^30) and is
+    /// reported outside, as the scalar keys would. Coordinates are clamped to the grid before the
+    /// origin is taken off, so no lane overflows.
     ///
     /// # Safety
     /// AVX2 must be available.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn keys_into_avx2(&self, points: &[Point3<f32>], keys: &mut [u64]) -> bool {
-        let mut outside = false;
-        let axis = |v: f32, o: i64| -> (u64, bool) {
-            let i = i64::from((v * self.inv_voxel).floor() as i32) - o;
-            (i.clamp(0, MAX_VOXELS_PER_AXIS - 1) as u64, !(0..MAX_VOXELS_PER_AXIS).contains(&i))
+        use std::arch::x86_64::*;
+        // The grid's first and last voxel per axis, in `i32` (the origin is within 2^30).
+        let first = self.origin.map(|o| o as i32);
+        let last = first.map(|o| o + (MAX_VOXELS_PER_AXIS - 1) as i32);
+        let inv = _mm256_set1_ps(self.inv_voxel);
+        let beyond = _mm256_set1_ps(2_147_483_648.0);
+        let axis = |v: __m256, a: usize| -> (__m256i, __m256i) {
+            let f = _mm256_floor_ps(_mm256_mul_ps(v, inv));
+            // `cvttps` gives i32::MIN for every value out of range; `as i32` gives i32::MAX above.
+            let big = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_GE_OQ>(f, beyond));
+            let c = _mm256_blendv_epi8(_mm256_cvttps_epi32(f), _mm256_set1_epi32(i32::MAX), big);
+            let (lo, hi) = (_mm256_set1_epi32(first[a]), _mm256_set1_epi32(last[a]));
+            let index = _mm256_sub_epi32(_mm256_min_epi32(_mm256_max_epi32(c, lo), hi), lo);
+            let outside = _mm256_or_si256(_mm256_cmpgt_epi32(lo, c), _mm256_cmpgt_epi32(c, hi));
+            (index, outside)
         };
-        for (k, p) in keys.iter_mut().zip(points) {
-            let finite = p.x.is_finite() & p.y.is_finite() & p.z.is_finite();
-            let ((x, out_x), (y, out_y), (z, out_z)) =
-                (axis(p.x, self.origin[0]), axis(p.y, self.origin[1]), axis(p.z, self.origin[2]));
-            outside |= finite & (out_x | out_y | out_z);
-            *k = if finite { x << 42 | y << 21 | z } else { EMPTY };
+        let finite = |v: __m256| _mm256_cmp_ps::<_CMP_EQ_OQ>(_mm256_sub_ps(v, v), _mm256_setzero_ps());
+        let mut outside_any = false;
+        let whole = points.len().min(keys.len()) / 8 * 8;
+        let (head_points, tail_points) = points.split_at(whole);
+        let (head_keys, tail_keys) = keys.split_at_mut(whole);
+        for (pts, out) in head_points.chunks_exact(8).zip(head_keys.chunks_exact_mut(8)) {
+            let mut rows = [[0.0f32; 8]; 3];
+            for (j, p) in pts.iter().enumerate() {
+                rows[0][j] = p.x;
+                rows[1][j] = p.y;
+                rows[2][j] = p.z;
+            }
+            // SAFETY: each row holds eight floats.
+            let (x, y, z) = unsafe {
+                (
+                    _mm256_loadu_ps(rows[0].as_ptr()),
+                    _mm256_loadu_ps(rows[1].as_ptr()),
+                    _mm256_loadu_ps(rows[2].as_ptr()),
+                )
+            };
+            let all_finite = _mm256_castps_si256(_mm256_and_ps(_mm256_and_ps(finite(x), finite(y)), finite(z)));
+            let ((ix, ox), (iy, oy), (iz, oz)) = (axis(x, 0), axis(y, 1), axis(z, 2));
+            let outside = _mm256_and_si256(all_finite, _mm256_or_si256(_mm256_or_si256(ox, oy), oz));
+            outside_any |= _mm256_movemask_epi8(outside) != 0;
+            // Four keys per half: widen to 64 bits, pack, and blank the non-finite points.
+            let half = |v: __m256i, upper: bool| -> __m256i {
+                let h = if upper { _mm256_extracti128_si256::<1>(v) } else { _mm256_castsi256_si128(v) };
+                _mm256_cvtepi32_epi64(h)
+            };
+            let empty = _mm256_set1_epi64x(EMPTY as i64);
+            for (upper, slot) in [(false, 0usize), (true, 4)] {
+                let key = _mm256_or_si256(
+                    _mm256_or_si256(_mm256_slli_epi64::<42>(half(ix, upper)), _mm256_slli_epi64::<21>(half(iy, upper))),
+                    half(iz, upper),
+                );
+                let key = _mm256_blendv_epi8(empty, key, half(all_finite, upper));
+                if let Some(dst) = out.get_mut(slot..slot + 4) {
+                    // SAFETY: `dst` holds four u64 (unaligned store).
+                    unsafe { _mm256_storeu_si256(dst.as_mut_ptr().cast(), key) };
+                }
+            }
         }
-        !outside
+        // The last few points one by one, as the scalar keys do.
+        let mut inside = !outside_any;
+        for (k, p) in tail_keys.iter_mut().zip(tail_points) {
+            let (key, in_grid) = self.key(p);
+            inside &= in_grid;
+            *k = key.unwrap_or(EMPTY);
+        }
+        inside
     }
 }
 
