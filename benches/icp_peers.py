@@ -9,11 +9,15 @@ disparity + cloud stages from a KITTI pair and a slam-sim lateral pair (ground-t
 Each cell reports the median over the passes and, as "fastest", each library's fastest call over all
 passes (this shared machine only ever adds time, so that ratio holds still when load comes in bursts).
 Open3D (0.20, TBB) runs its registration on every core it may use and has no thread setting, so its
-calls run in a child process held to 1 or 2 cores by its CPU affinity; the child checks that its calls
-used about that many cores (CPU time / wall time) and the table prints that figure.
+calls run in a child process that holds itself to 1 or 2 cores by its CPU affinity before it imports
+anything; the child measures the cores its calls used (CPU time / wall time) and the table prints that.
 Usage: python3 benches/icp_peers.py [--data DIR] [--repeat 5] [--rounds 3] [--basin 100] [--only kitti-stereo,...]
 """
 import argparse, json, os, subprocess, sys, tempfile, time
+
+# An Open3D worker (see `run_open3d`) takes its cores before anything can start a thread.
+if "--cores" in sys.argv:
+    os.sched_setaffinity(0, {int(c) for c in sys.argv[sys.argv.index("--cores") + 1].split(",")})
 
 def ensure(pkg, mod):
     try:
@@ -108,8 +112,8 @@ def run_open3d(jobs, threads):
         json.dump(jobs, f)
         spec = f.name
     try:
-        text = subprocess.check_output([sys.executable, os.path.abspath(__file__), "--open3d-worker", spec],
-                                       preexec_fn=lambda: os.sched_setaffinity(0, cpus))
+        text = subprocess.check_output([sys.executable, os.path.abspath(__file__), "--open3d-worker", spec,
+                                        "--cores", ",".join(map(str, cpus))])
     finally:
         os.unlink(spec)
     return json.loads(text)
@@ -187,6 +191,7 @@ def main():
     ap.add_argument("--basin", type=int, default=100)
     ap.add_argument("--only", default="", help="comma-separated datasets to time (velodyne, bunny, kitti-stereo, sim-lateral)")
     ap.add_argument("--open3d-worker", metavar="SPEC", help=argparse.SUPPRESS)
+    ap.add_argument("--cores", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.open3d_worker:
         open3d_worker(args.open3d_worker)
