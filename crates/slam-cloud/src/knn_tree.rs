@@ -177,14 +177,45 @@ impl KnnBuffer {
 
 /// The best candidates a tree search keeps: the bound a candidate must beat, and how one that
 /// beats it is taken in.
-trait Candidates {
-    /// Whether only the single nearest candidate is kept (a leaf then offers its nearest point
-    /// alone).
-    const SINGLE: bool = false;
+trait Candidates: Sized {
     /// Squared distance a candidate must beat.
     fn worst(&self) -> f32;
     /// Takes in a candidate nearer than [`Candidates::worst`].
     fn insert(&mut self, distance_sq: f32, item: u32);
+    /// Takes in the points of one leaf (coordinate rows, the first at leaf-order index
+    /// `start`) that beat the bound, as offering each in turn would.
+    #[inline(always)]
+    fn take_leaf(&mut self, path: LeafAdmit, rows: [&[f32]; 3], start: usize, q: [f32; 3]) {
+        offer_each(self, path, rows, start, q);
+    }
+}
+
+/// Offers the points of one leaf to `buf`, in leaf order (see [`Candidates::take_leaf`]).
+#[inline(always)]
+fn offer_each<B: Candidates>(buf: &mut B, path: LeafAdmit, rows: [&[f32]; 3], start: usize, q: [f32; 3]) {
+    let [xs, ys, zs] = rows;
+    let mut worst = buf.worst();
+    if path == LeafAdmit::Scalar {
+        // The portable loop offers every point in turn (a mask and its bit loop cost more
+        // than they save without vector compares).
+        for (j, d) in crate::knn_admit::leaf_distances(xs, ys, zs, q).into_iter().enumerate().take(xs.len()) {
+            if d < worst {
+                buf.insert(d, (start + j) as u32);
+                worst = buf.worst();
+            }
+        }
+        return;
+    }
+    let (dist, mut below) = path.leaf_below(rows, q, worst);
+    while below != 0 {
+        let j = below.trailing_zeros() as usize;
+        below &= below - 1;
+        let d = dist.get(j).copied().unwrap_or(f32::INFINITY);
+        if d < worst {
+            buf.insert(d, (start + j) as u32);
+            worst = buf.worst();
+        }
+    }
 }
 
 impl Candidates for KnnBuffer {
@@ -207,8 +238,6 @@ struct NearestOne {
 }
 
 impl Candidates for NearestOne {
-    const SINGLE: bool = true;
-
     #[inline]
     fn worst(&self) -> f32 {
         self.distance_sq
@@ -218,10 +247,24 @@ impl Candidates for NearestOne {
     fn insert(&mut self, distance_sq: f32, item: u32) {
         *self = Self { distance_sq, item };
     }
+
+    /// A leaf's nearest point is all it can give: on the vector path one reduction finds it
+    /// (the first of equal ones, as offering each in turn keeps).
+    #[inline(always)]
+    fn take_leaf(&mut self, path: LeafAdmit, rows: [&[f32]; 3], start: usize, q: [f32; 3]) {
+        if path == LeafAdmit::Scalar {
+            offer_each(self, path, rows, start, q);
+            return;
+        }
+        let (d, j) = path.leaf_nearest(rows, q);
+        if d < self.distance_sq {
+            self.insert(d, (start + j) as u32);
+        }
+    }
 }
 
 /// Reusable buffers of one rayon task answering query groups ([`KnnTree::map_all`]).
-#[derive(Debug)]
+#[derive(Debug, Default)]
 struct GroupScratch {
     /// The candidates' leaf runs (leaf-order spans of the tree's points).
     runs: Vec<(u32, u32)>,
@@ -254,21 +297,7 @@ struct GroupScratch {
 
 impl GroupScratch {
     fn new(k: usize, admit: LeafAdmit) -> Self {
-        Self {
-            buf: KnnBuffer::with_capacity(k),
-            nbrs: Vec::with_capacity(k),
-            admit,
-            runs: Vec::new(),
-            run_boxes: LeafBoxes::default(),
-            run_gap: Vec::new(),
-            near: Vec::new(),
-            picked: Vec::new(),
-            ranked: Vec::new(),
-            leaves: Vec::new(),
-            bounds: Vec::new(),
-            offsets: Vec::new(),
-            centre: Vec::new(),
-        }
+        Self { buf: KnnBuffer::with_capacity(k), nbrs: Vec::with_capacity(k), admit, ..Self::default() }
     }
 
     /// Takes every leaf within `radius` of `q` as the candidates.
@@ -484,7 +513,7 @@ impl KnnTree {
         T: Clone + Send + Sync,
         F: Fn(usize, &[Neighbour]) -> T + Sync,
     {
-        let in_leaf_order = self.map_all_on(LeafAdmit::detect(), k, missing.clone(), f);
+        let in_leaf_order = self.map_all_in_leaf_order(k, missing.clone(), f);
         let mut out = vec![missing; self.input_len];
         self.scatter_from_leaf_order(in_leaf_order, &mut out);
         out
@@ -694,37 +723,7 @@ impl KnnTree {
         else {
             return;
         };
-        let mut worst = buf.worst();
-        if B::SINGLE && path != LeafAdmit::Scalar {
-            // Its nearest point is all a leaf can give a 1-NN search; the first of equal ones,
-            // as offering every point in turn would keep.
-            let (d, j) = path.leaf_nearest([xs, ys, zs], q);
-            if d < worst {
-                buf.insert(d, (start + j) as u32);
-            }
-            return;
-        }
-        if path == LeafAdmit::Scalar {
-            // The portable loop offers every point in turn (a mask and its bit loop cost more
-            // than they save without vector compares).
-            for (j, d) in crate::knn_admit::leaf_distances(xs, ys, zs, q).into_iter().enumerate().take(xs.len()) {
-                if d < worst {
-                    buf.insert(d, (start + j) as u32);
-                    worst = buf.worst();
-                }
-            }
-            return;
-        }
-        let (dist, mut below) = path.leaf_below([xs, ys, zs], q, worst);
-        while below != 0 {
-            let j = below.trailing_zeros() as usize;
-            below &= below - 1;
-            let d = dist.get(j).copied().unwrap_or(f32::INFINITY);
-            if d < worst {
-                buf.insert(d, (start + j) as u32);
-                worst = buf.worst();
-            }
-        }
+        buf.take_leaf(path, [xs, ys, zs], start, q);
     }
 
     /// Depth-first search below `node` (at squared distance `min_dist` from the query, with

@@ -263,6 +263,18 @@ impl<'a> Inputs<'a> {
     }
 }
 
+impl Inputs<'_> {
+    /// Whether the pair of source point `i` and target point `ti` passes the normal-angle
+    /// rejection (`cos_limit`: cosine of the largest angle, `None` for no test) with the
+    /// source rotated by `r`; a pair missing a normal fails it.
+    #[inline]
+    fn normals_agree(&self, cos_limit: Option<f64>, r: &Matrix3<f64>, i: usize, ti: usize) -> bool {
+        let (Some(limit), Some(sn), Some(tn)) = (cos_limit, self.src_normals, self.tgt_normals) else { return true };
+        let (Some(a), Some(b)) = (sn.get(i), tn.get(ti)) else { return false };
+        (r * a.cast::<f64>()).dot(&b.cast::<f64>()).abs() >= limit
+    }
+}
+
 fn apply_update(t: &Isometry3<f64>, delta: &Vector6<f64>) -> Isometry3<f64> {
     let w = Vector3::new(delta[0], delta[1], delta[2]);
     let v = Vector3::new(delta[3], delta[4], delta[5]);
@@ -420,11 +432,8 @@ fn iterate(
             let (Some(q), Some(p)) = (src_pts.get(i), tgt_pts.get(ti)) else { continue };
             let q = q.coords.cast::<f64>();
             let p = p.coords.cast::<f64>();
-            if let (Some(limit), Some(sn), Some(tn)) = (cos_limit, inp.src_normals, tgt_normals) {
-                let (Some(a), Some(b)) = (sn.get(i), tn.get(ti)) else { continue };
-                if (r * a.cast::<f64>()).dot(&b.cast::<f64>()).abs() < limit {
-                    continue;
-                }
+            if !inp.normals_agree(cos_limit, &r, i, ti) {
+                continue;
             }
             let moved = r * q + t.translation.vector;
             let e = moved - p;
@@ -551,11 +560,8 @@ fn pair_information(
                 }
                 PairInformation::Point => {
                     let Some(p) = tgt_pts.get(ti) else { continue };
-                    if let (Some(limit), Some(sn), Some(tn)) = (cos_limit, inp.src_normals, inp.tgt_normals) {
-                        let (Some(a), Some(b)) = (sn.get(i), tn.get(ti)) else { continue };
-                        if (r * a.cast::<f64>()).dot(&b.cast::<f64>()).abs() < limit {
-                            continue;
-                        }
+                    if !inp.normals_agree(cos_limit, &r, i, ti) {
+                        continue;
                     }
                     info.add_point(&moved, &(moved - p.coords.cast::<f64>()), 1.0);
                 }

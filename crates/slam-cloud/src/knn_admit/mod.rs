@@ -50,9 +50,10 @@ impl LeafBoxes {
 }
 
 /// Which implementation admits leaves on this CPU.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub(crate) enum LeafAdmit {
-    /// Portable code (auto-vectorised distances, branch-free compaction).
+    /// Portable code (auto-vectorised distances, branch-free compaction): the reference.
+    #[default]
     Scalar,
     /// AVX-512F (with POPCNT and BMI1 for the mask counts): 16 gaps or distances in one
     /// register, mask compare and compress.
