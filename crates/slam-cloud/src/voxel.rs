@@ -143,7 +143,7 @@ impl VoxelKeyer {
             return (None, true);
         }
         let c = |v: f32, o: i64| -> (u64, bool) {
-            let i = floor_i64(v * self.inv_voxel) - o;
+            let i = floor_i64(voxel_coordinate(v, self.inv_voxel)) - o;
             (i.clamp(0, MAX_VOXELS_PER_AXIS - 1) as u64, (0..MAX_VOXELS_PER_AXIS).contains(&i))
         };
         let ((x, in_x), (y, in_y), (z, in_z)) =
@@ -159,6 +159,33 @@ fn check_voxel(voxel_m: f32) -> Result<()> {
     } else {
         Err(Error::invalid(format!("voxel size must be a positive number of metres, got {voxel_m}")))
     }
+}
+
+/// Relative slack of [`voxel_coordinate`]: a voxel coordinate `v * inv` carries four f32
+/// roundings of at most 2^-24 each (the coordinate's and the voxel edge's from their decimal
+/// digits, the inverse's and the product's), at most their sum (2.8 x 2^-24 seen on decimal
+/// grids).
+const SNAP_RELATIVE: f32 = 1.0 / (1u32 << 22) as f32;
+
+/// The most [`voxel_coordinate`] raises a coordinate, in voxels: beyond 2^12 voxels from the
+/// origin the relative slack would grow past it, and f32 there is too coarse to place a
+/// boundary anyway.
+const SNAP_MAX: f32 = 1.0 / 1024.0;
+
+/// The coordinate `v` (metres) in voxels of edge `1 / inv_voxel`, raised by its rounding slack
+/// before the floor, so that a coordinate lying on a voxel boundary in decimal falls into the
+/// voxel at the boundary, as exact arithmetic puts it; its floor is the voxel index the
+/// downsampling gives, and grids keyed elsewhere (voxel-hashed maps) take it to agree with it.
+/// Scanners and files quantise coordinates (the Stanford bunny's x is on a 0.5 mm grid, many
+/// files are rounded to millimetres), and against decimal voxel edges such coordinates sit
+/// exactly on boundaries; in f32 each lands on one side or the other by how its digits happen
+/// to round (a fifth of the bunny's points at 0.5 mm voxels). Raised, they land where a decimal
+/// or f64 computation (small_gicp, Open3D) puts them. Points within the slack below a boundary
+/// move up with them: at most 2^-22 of the coordinate, 2.4 micrometres at 10 m.
+#[inline]
+pub fn voxel_coordinate(v: f32, inv_voxel: f32) -> f32 {
+    let q = v * inv_voxel;
+    q + (q.abs() * SNAP_RELATIVE).min(SNAP_MAX)
 }
 
 /// `x.floor() as i64` without the libm call (`floor` is not an instruction before SSE4.1).
@@ -255,8 +282,13 @@ impl VoxelKeyer {
         let last = first.map(|o| o + (MAX_VOXELS_PER_AXIS - 1) as i32);
         let inv = _mm256_set1_ps(self.inv_voxel);
         let beyond = _mm256_set1_ps(2_147_483_648.0);
+        let (relative, most) = (_mm256_set1_ps(SNAP_RELATIVE), _mm256_set1_ps(SNAP_MAX));
+        let sign = _mm256_set1_ps(-0.0);
         let axis = |v: __m256, a: usize| -> (__m256i, __m256i) {
-            let f = _mm256_floor_ps(_mm256_mul_ps(v, inv));
+            // `voxel_coordinate` in lanes, the same operations in the same order.
+            let q = _mm256_mul_ps(v, inv);
+            let slack = _mm256_min_ps(_mm256_mul_ps(_mm256_andnot_ps(sign, q), relative), most);
+            let f = _mm256_floor_ps(_mm256_add_ps(q, slack));
             // `cvttps` gives i32::MIN for every value out of range; `as i32` gives i32::MAX above.
             let big = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_GE_OQ>(f, beyond));
             let c = _mm256_blendv_epi8(_mm256_cvttps_epi32(f), _mm256_set1_epi32(i32::MAX), big);
@@ -555,14 +587,75 @@ mod tests {
         }
     }
 
-    /// Independent reference: voxel of each point by floor division, grouped in a BTreeMap.
+    /// Independent reference of a point's voxel: floor division in f64, raised first by the
+    /// same rounding slack as the keys (a point within it below a boundary counts as on it).
+    fn reference_voxel(p: &Point3<f32>, voxel: f32) -> [i64; 3] {
+        [0, 1, 2].map(|a| {
+            let q = f64::from(p[a]) / f64::from(voxel);
+            (q + (q.abs() * f64::from(SNAP_RELATIVE)).min(f64::from(SNAP_MAX))).floor() as i64
+        })
+    }
+
+    /// Independent reference: voxel of each point by [`reference_voxel`], grouped in a BTreeMap.
     fn reference(cloud: &PointCloud, voxel: f32) -> std::collections::BTreeMap<[i64; 3], Vec<usize>> {
         let mut m = std::collections::BTreeMap::<[i64; 3], Vec<usize>>::new();
         for (i, p) in cloud.positions.iter().enumerate() {
-            let k = [0, 1, 2].map(|a| (f64::from(p[a]) / f64::from(voxel)).floor() as i64);
-            m.entry(k).or_default().push(i);
+            m.entry(reference_voxel(p, voxel)).or_default().push(i);
         }
         m
+    }
+
+    #[test]
+    fn coordinates_on_decimal_voxel_boundaries_fall_into_the_voxel_above() {
+        // Quantised coordinates (a scanner's 0.5 mm grid, as the Stanford bunny's x; a file
+        // rounded to millimetres) against decimal voxel edges put many points exactly on
+        // boundaries. Each coordinate is parsed from its decimal digits, as a PLY reader does,
+        // and its voxel is the exact one, by integer division of the digits.
+        let decimal = |units: i64| {
+            format!("{}{}.{:04}", if units < 0 { "-" } else { "" }, units.abs() / 10_000, units.abs() % 10_000)
+        };
+        // (grid step, voxel edge, grid steps each side of zero), in units of 0.1 mm: 0.5 mm
+        // against 2, 1 and 0.5 mm voxels, 1 mm against 4, 15 and 30 cm.
+        for (step, edge, reach) in [
+            (5i64, 20i64, 4000i64),
+            (5, 10, 4000),
+            (5, 5, 4000),
+            (10, 400, 50_000),
+            (10, 1500, 50_000),
+            (10, 3000, 50_000),
+        ] {
+            let voxel: f32 = decimal(edge).parse().unwrap();
+            let values: Vec<(f32, i64)> =
+                (-reach..=reach).map(|i| (decimal(i * step).parse().unwrap(), (i * step).div_euclid(edge))).collect();
+            let n = values.len();
+            let points: Vec<Point3<f32>> =
+                (0..n).map(|i| Point3::new(values[i].0, values[(i * 7) % n].0, values[(i * 13) % n].0)).collect();
+            let exact: Vec<[i64; 3]> =
+                (0..n).map(|i| [values[i].1, values[(i * 7) % n].1, values[(i * 13) % n].1]).collect();
+            // Plain f32 floors misplace some of them: the case this test is about.
+            let inv = 1.0 / voxel;
+            let misplaced = values.iter().filter(|&&(v, k)| (v * inv).floor() as i64 != k).count();
+            assert!(misplaced > 0, "step {step}, edge {edge}: no coordinate on a boundary rounds below it");
+            let keyer = VoxelKeyer::centred(voxel);
+            let want: Vec<u64> = exact
+                .iter()
+                .map(|k| {
+                    let c = |a: usize| (k[a] - keyer.origin[a]) as u64;
+                    c(0) << 42 | c(1) << 21 | c(2)
+                })
+                .collect();
+            let single: Vec<u64> = points.iter().map(|p| keyer.key(p).0.unwrap()).collect();
+            assert_eq!(
+                single, want,
+                "step {step}, edge {edge}: single keys ({misplaced} of {n} coordinates round below)"
+            );
+            let mut batch = vec![0u64; n];
+            assert!(keyer.keys_into(&points, &mut batch, keyer.avx2_keys()));
+            assert_eq!(batch, want, "step {step}, edge {edge}: batch keys");
+            // And the downsampling: one centroid per exact voxel.
+            let voxels: std::collections::BTreeSet<[i64; 3]> = exact.iter().copied().collect();
+            assert_eq!(voxel_centroids(&points, voxel).unwrap().len(), voxels.len(), "step {step}, edge {edge}");
+        }
     }
 
     #[test]
@@ -576,7 +669,7 @@ mod tests {
         let mut seen = std::collections::BTreeSet::new();
         for (p, col) in out.positions.iter().zip(colors) {
             // Locate the voxel through the reference members (centroid lies inside its voxel).
-            let k = [0, 1, 2].map(|a| (f64::from(p[a]) / f64::from(voxel)).floor() as i64);
+            let k = reference_voxel(p, voxel);
             let members = &truth[&k];
             assert!(seen.insert(k), "voxel {k:?} produced twice");
             let n = members.len() as f64;
@@ -602,7 +695,7 @@ mod tests {
         let truth = reference(&PointCloud { positions: moved.clone(), ..Default::default() }, voxel);
         assert_eq!(out.len(), truth.len());
         for p in &out.positions {
-            let k = [0, 1, 2].map(|a| (f64::from((grid_from_cloud * p)[a]) / f64::from(voxel)).floor() as i64);
+            let k = reference_voxel(&(grid_from_cloud * p), voxel);
             let members = &truth[&k];
             let n = members.len() as f64;
             for a in 0..3 {
