@@ -11,7 +11,11 @@ passes (this shared machine only ever adds time, so that ratio holds still when 
 Open3D (0.20, TBB) runs its registration on every core it may use and has no thread setting, so its
 calls run in a child process that holds itself to 1 or 2 cores by its CPU affinity before it imports
 anything; the child measures the cores its calls used (CPU time / wall time) and the table prints that.
-Usage: python3 benches/icp_peers.py [--data DIR] [--repeat 5] [--rounds 3] [--basin 100] [--only kitti-stereo,...]
+Then accuracy with the downsampling taken out: small_gicp's voxel-grid sizes on 1 and 2 threads, both libraries on
+the same downsampled clouds at the benchmark's criteria and run to convergence, and the Velodyne pair turned into
+`--frames` random world frames (point-to-plane objectives that depend on the frame show it there).
+Usage: python3 benches/icp_peers.py [--data DIR] [--repeat 5] [--rounds 3] [--basin 100] [--frames 20]
+       [--only kitti-stereo,...]   (--rounds 0 --basin 0: the accuracy tables alone)
 """
 import argparse, json, os, subprocess, sys, tempfile, time
 
@@ -36,9 +40,22 @@ from scipy.spatial.transform import Rotation
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 def rot_trans_error(t_est, t_ref):
+    """Rotation (deg) and translation (m) of t_ref^-1 t_est. The angle comes from the rotation's
+    quaternion (scipy takes the nearest rotation of a matrix a little off orthonormal), not from
+    arccos((trace - 1) / 2): the references are printed to about six digits (the Velodyne
+    reference's rotation is 1e-6 off orthonormal, as are KITTI's poses), and through the trace
+    that alone reads as about 0.06 deg."""
     d = np.linalg.inv(t_ref) @ t_est
-    angle = np.degrees(np.arccos(np.clip((np.trace(d[:3, :3]) - 1) / 2, -1, 1)))
+    angle = np.degrees(Rotation.from_matrix(d[:3, :3]).magnitude())
     return angle, np.linalg.norm(d[:3, 3])
+
+def nearest_rigid(t):
+    """`t` with its rotation replaced by the nearest rotation matrix (SVD), for a reference printed
+    to a few digits that is turned into other frames."""
+    u, _, vt = np.linalg.svd(t[:3, :3])
+    out = t.copy()
+    out[:3, :3] = u @ np.diag([1.0, 1.0, np.linalg.det(u @ vt)]) @ vt
+    return out
 
 def median_ms(fn, repeat):
     """Median and fastest of `repeat` calls (ms), and the last call's result."""
@@ -52,10 +69,13 @@ def median_ms(fn, repeat):
 def load(path):
     return np.asarray(o3d.io.read_point_cloud(path).points, dtype=np.float64)
 
-def run_ours(src, tgt, voxel, method, threads, repeat, max_corr, init, approx=False, inits_file=None):
+def save(path, pts):
+    o3d.io.write_point_cloud(path, o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts)))
+
+def run_ours(src, tgt, voxel, method, threads, repeat, max_corr, init, approx=False, inits_file=None, criteria=()):
     exe = os.path.join(ROOT, "target", "release", "examples", "register_bench")
     cmd = [exe, src, tgt, "--voxel", str(voxel), "--method", method, "--threads", str(threads),
-           "--repeat", str(repeat), "--max-corr", str(max_corr)]
+           "--repeat", str(repeat), "--max-corr", str(max_corr), *criteria]
     if inits_file:
         cmd += ["--inits", inits_file]
     else:
@@ -154,8 +174,8 @@ def stereo_pair_case(name, folder, rig, frame, voxel, max_corr, out_dir, max_dep
         subprocess.check_call(cmd, stdout=subprocess.DEVNULL)
         paths.append(out)
     poses = kitti_poses(os.path.join(folder, "poses.txt"))
-    ref = np.linalg.inv(poses[frame]) @ poses[frame + 1]
-    init = np.linalg.inv(poses[frame - 1]) @ poses[frame]
+    ref = nearest_rigid(np.linalg.inv(poses[frame]) @ poses[frame + 1])
+    init = nearest_rigid(np.linalg.inv(poses[frame - 1]) @ poses[frame])
     return (name, tuple(paths), voxel, max_corr, init, ref)
 
 METHODS = [("p2p_svd", "ICP", "p2p"), ("p2p_gn", "ICP", None), ("plane", "PLANE_ICP", "plane"), ("gicp", "GICP", None)]
@@ -183,12 +203,97 @@ def measure_round(cases, repeat, rows, cores):
                     rows.append((name, voxel, method, "ours-approx" if approx else "ours", threads, ms, ms / base,
                                  *rot_trans_error(ts[0], ref), ms_fast))
 
+# Run to convergence: the optimum of each objective rather than where its iterations stop.
+CONVERGED = dict(max_iterations=300, rotation_epsilon=np.radians(1e-7), translation_epsilon=1e-9)
+CONVERGED_OURS = ["--max-iterations", "300", "--rotation-eps-deg", "1e-7", "--translation-eps", "1e-9"]
+
+def small_gicp_prepared(pts):
+    """small_gicp's cloud of already downsampled points: its normals and covariances from the
+    10 nearest neighbours (as its `align` computes them) and its kd-tree."""
+    cloud = small_gicp.PointCloud(pts)
+    tree = small_gicp.KdTree(cloud)
+    small_gicp.estimate_normals_covariances(cloud, tree, num_neighbors=10)
+    return cloud, tree
+
+def small_gicp_align_prepared(source, target, kind, max_corr, init, **criteria):
+    """small_gicp on 1 thread between two `small_gicp_prepared` clouds: T_target_source."""
+    (sc, _), (tc, tt) = source, target
+    return small_gicp.align(tc, sc, tt, init_T_target_source=init, registration_type=kind,
+                            max_correspondence_distance=max_corr, num_threads=1, **criteria).T_target_source
+
+def equal_inputs(cases, frames, out_dir):
+    """Accuracy with the downsampling taken out of the comparison. Both libraries register the same
+    downsampled clouds (small_gicp's own 1-thread voxel grid, rounded to f32, which both read; ours
+    with its downsampling off), once at the benchmark's criteria and once run to convergence. Then
+    the point-to-plane objective's dependence on the world frame: the same pre-downsampled Velodyne
+    pair turned by `frames` random rotations."""
+    print("\nsmall_gicp's voxel grid: points after downsampling, 1 thread / 2 threads, and the input's occupied voxels")
+    print("| dataset | voxel m | source: 1 thread | 2 threads | voxels | target: 1 thread | 2 threads | voxels |")
+    print("|---|---|---|---|---|---|---|---|")
+    prepared = []
+    for name, (src, tgt), voxel, max_corr, init, ref in cases:
+        counts, clouds = [], []
+        for path in (src, tgt):
+            pts = load(path)
+            grid = lambda n: small_gicp.voxelgrid_sampling(pts, voxel, num_threads=n).points()[:, :3]
+            one = grid(1).astype(np.float32).astype(np.float64)
+            counts += [len(one), len(grid(2)), len(np.unique(np.floor(pts / voxel), axis=0))]
+            out = os.path.join(out_dir, f"equal_{name}_{voxel}_{os.path.basename(path)}")
+            save(out, one)
+            clouds.append((out, one))
+        print(f"| {name} | {voxel} | " + " | ".join(map(str, counts)) + " |")
+        prepared.append((name, voxel, max_corr, init, ref, clouds))
+
+    print("\nEqual inputs, 1 thread: rotation error deg / translation error mm against the reference, at the "
+          "benchmark's criteria (0.1 deg, 1 mm, 20 iterations) and run to convergence (300, 1e-7 deg, 1e-9 m)")
+    print("| dataset | voxel m | method | small_gicp | ours | small_gicp, converged | ours, converged |")
+    print("|---|---|---|---|---|---|---|")
+    fmt = lambda t, ref: "%.4f / %.3f" % (lambda e: (e[0], e[1] * 1e3))(rot_trans_error(t, ref))
+    for name, voxel, max_corr, init, ref, ((sfile, spts), (tfile, tpts)) in prepared:
+        sg_clouds = small_gicp_prepared(spts), small_gicp_prepared(tpts)
+        for method, sg_kind, _ in METHODS:
+            cells = []
+            for criteria, ours_criteria in (({}, []), (CONVERGED, CONVERGED_OURS)):
+                sg = small_gicp_align_prepared(*sg_clouds, sg_kind, max_corr, init, **criteria)
+                _, _, ts = run_ours(sfile, tfile, 0, method, 1, 1, max_corr, init, criteria=ours_criteria)
+                cells += [fmt(sg, ref), fmt(ts[0], ref)]
+            print(f"| {name} | {voxel} | {method} | " + " | ".join(cells) + " |")
+
+    if frames <= 0 or not any(p[0] == "velodyne" for p in prepared):
+        return
+    print(f"\nThe world frame: the Velodyne pair's equal inputs turned by {frames} random rotations (the reference "
+          "turned with them), 1 thread; rotation error deg, min / mean / max over the frames")
+    print("| voxel m | method | small_gicp | ours |")
+    print("|---|---|---|---|")
+    rng = np.random.default_rng(5)
+    for name, voxel, max_corr, init, ref, ((_, spts), (_, tpts)) in prepared:
+        if name != "velodyne":
+            continue
+        errs = {}
+        for k in range(frames):
+            q = np.eye(4)
+            q[:3, :3] = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
+            turned = [(q[:3, :3] @ p.T).T.astype(np.float32).astype(np.float64) for p in (spts, tpts)]
+            files = [os.path.join(out_dir, f"frame_{w}.ply") for w in ("source", "target")]
+            for f, p in zip(files, turned):
+                save(f, p)
+            sg_clouds = small_gicp_prepared(turned[0]), small_gicp_prepared(turned[1])
+            ref_k, init_k = q @ ref @ np.linalg.inv(q), q @ init @ np.linalg.inv(q)
+            for method, sg_kind in (("plane", "PLANE_ICP"), ("gicp", "GICP")):
+                sg = small_gicp_align_prepared(*sg_clouds, sg_kind, max_corr, init_k)
+                _, _, ts = run_ours(*files, 0, method, 1, 1, max_corr, init_k)
+                errs.setdefault(method, []).append((rot_trans_error(sg, ref_k)[0], rot_trans_error(ts[0], ref_k)[0]))
+        for method, e in errs.items():
+            e = np.array(e)
+            print(f"| {voxel} | {method} | " + " | ".join("%.4f / %.4f / %.4f" % (c.min(), c.mean(), c.max()) for c in e.T) + " |")
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", default=os.environ.get("SLAM_DATA", os.path.join(ROOT, "..", "shared", "data")))
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--rounds", type=int, default=3, help="passes over the table; each cell reports the medians")
     ap.add_argument("--basin", type=int, default=100)
+    ap.add_argument("--frames", type=int, default=20, help="random world frames of the Velodyne pair's equal-input test (0: none)")
     ap.add_argument("--only", default="", help="comma-separated datasets to time (velodyne, bunny, kitti-stereo, sim-lateral)")
     ap.add_argument("--open3d-worker", metavar="SPEC", help=argparse.SUPPRESS)
     ap.add_argument("--cores", help=argparse.SUPPRESS)
@@ -200,7 +305,7 @@ def main():
     subprocess.check_call(["cargo", "build", "--release", "-q", "--bin", "slam-rs"], cwd=ROOT)
     vel = os.path.join(args.data, "clouds", "velodyne_pair")
     bun = os.path.join(args.data, "clouds", "bunny")
-    vel_ref = np.loadtxt(os.path.join(vel, "T_target_source.txt"))
+    vel_ref = nearest_rigid(np.loadtxt(os.path.join(vel, "T_target_source.txt")))
     bun_ref = bunny_reference()
     bun_init = bun_ref @ offset(np.random.default_rng(1), 10.0, 0.01)
     vel_files = tuple(os.path.join(vel, f) for f in ("source.ply", "target.ply"))
@@ -258,6 +363,8 @@ def main():
         print(f"| {key[0]} | {key[1]} | {key[2]} | {key[4]} | {mid([u[5] for u in ours]):.1f} | {mid([o[5] for o in rs]):.1f} "
               f"| {speedup:.2f} | {fastest[key] / fastest[(*key[:3], 'ours', key[4])]:.2f} |")
 
+    equal_inputs(cases, args.frames, stereo_dir)
+
     if args.basin <= 0:
         return
     # Convergence basin on the bunny: offsets up to 30 deg / 5 cm from the reference.
@@ -277,7 +384,8 @@ def main():
     for method in ("gicp", "plane", "p2p_svd"):
         _, _, ts = run_ours(src, tgt, 0.002, method, 2, 1, basin_corr, None, inits_file=inits_file)
         print(f"| ours | {method} | {sum(map(ok, ts)) / len(ts):.2f} |")
-    sg = [small_gicp_align(sp, tp, 0.002, "GICP", 2, basin_corr, t) for t in inits]
+    # small_gicp on 1 thread: its parallel voxel grid keeps some voxels twice (see above).
+    sg = [small_gicp_align(sp, tp, 0.002, "GICP", 1, basin_corr, t) for t in inits]
     print(f"| small_gicp | GICP | {sum(map(ok, sg)) / len(sg):.2f} |")
     for kind in ("p2p", "plane"):
         o = [open3d_align(sp, tp, 0.002, kind, basin_corr, t) for t in inits]

@@ -2,8 +2,10 @@
 //! and prints JSON: `{"ms": median, "transform": [16 row-major], ...}`.
 //!
 //! `register_bench SOURCE.ply TARGET.ply --voxel 0.25 --method gicp --threads 1 [--repeat 5]
-//!  [--max-corr 1.0] [--init 16 numbers] [--inits FILE]` (with `--inits`, one registration
-//!  per line of 16 row-major numbers, printing one transform per line of the JSON list).
+//!  [--max-corr 1.0] [--init 16 numbers] [--inits FILE] [--max-iterations 20]
+//!  [--rotation-eps-deg 0.1] [--translation-eps 0.001]` (with `--inits`, one registration per
+//!  line of 16 row-major numbers, printing one transform per line of the JSON list). The
+//!  defaults of the last three are the peers' convergence criteria; `--voxel 0` keeps every point.
 
 use nalgebra::{Isometry3, Matrix4, Rotation3, Translation3};
 use slam_icp::{Method, PrepareSettings, RegistrationSettings, register_clouds};
@@ -36,6 +38,9 @@ fn run() -> Result<(), String> {
     let mut max_corr = 1.0f64;
     let mut inits = vec![Isometry3::identity()];
     let mut approx = false;
+    let mut max_iterations = 20usize;
+    let mut rotation_eps_deg = 0.1f64;
+    let mut translation_eps = 1e-3f64;
     let mut i = 3;
     while i < args.len() {
         let val = |k: usize| args.get(k).cloned().ok_or_else(|| format!("missing value after {}", args[i]));
@@ -49,6 +54,9 @@ fn run() -> Result<(), String> {
             "--threads" => threads = val(i + 1)?.parse().map_err(|e| format!("{e}"))?,
             "--repeat" => repeat = val(i + 1)?.parse().map_err(|e| format!("{e}"))?,
             "--max-corr" => max_corr = val(i + 1)?.parse().map_err(|e| format!("{e}"))?,
+            "--max-iterations" => max_iterations = val(i + 1)?.parse().map_err(|e| format!("{e}"))?,
+            "--rotation-eps-deg" => rotation_eps_deg = val(i + 1)?.parse().map_err(|e| format!("{e}"))?,
+            "--translation-eps" => translation_eps = val(i + 1)?.parse().map_err(|e| format!("{e}"))?,
             "--method" => {
                 method = match val(i + 1)?.as_str() {
                     "p2p_svd" => Method::PointToPointSvd,
@@ -80,19 +88,18 @@ fn run() -> Result<(), String> {
     let target = read(&args[2])?;
     let geometry = !matches!(method, Method::PointToPointSvd | Method::PointToPointGaussNewton);
     let prep = PrepareSettings {
-        voxel_m: Some(voxel),
+        voxel_m: (voxel > 0.0).then_some(voxel),
         normals: geometry,
         covariances: method == Method::Gicp,
         colour: false,
         ..PrepareSettings::default()
     };
-    // The peers' convergence criteria: 0.1 deg, 1 mm, 20 iterations.
     let settings = RegistrationSettings {
         method,
         max_correspondence_m: max_corr,
-        max_iterations: 20,
-        rotation_eps_rad: 0.1f64.to_radians(),
-        translation_eps_m: 1e-3,
+        max_iterations,
+        rotation_eps_rad: rotation_eps_deg.to_radians(),
+        translation_eps_m: translation_eps,
         approximate_nn: approx,
         ..RegistrationSettings::default()
     };
