@@ -13,15 +13,20 @@ def pose_error(a: np.ndarray, b: np.ndarray):
     return np.linalg.norm(d[:3, 3]), angle
 
 
-@pytest.fixture(scope="module")
-def scene_pair(tmp_path_factory):
-    """Target scene, source = the scene seen from a moved sensor; T_target_source is known."""
-    target = structured_cloud(40000, seed=11).astype(np.float32)
+def moved_scene(seed: int):
+    """Target scene, source = 30k of its points seen from a moved sensor, and T_target_source."""
+    target = structured_cloud(40000, seed=seed).astype(np.float32)
     t_true = rigid([0.2, 1.0, 0.1], np.radians(4.0), [0.15, -0.05, 0.2])
     inv = np.linalg.inv(t_true)
     source = (target.astype(np.float64) @ inv[:3, :3].T + inv[:3, 3]).astype(np.float32)
-    rng = np.random.default_rng(12)
-    source = source[rng.permutation(len(source))[:30000]]
+    rng = np.random.default_rng(seed + 1)
+    return source[rng.permutation(len(source))[:30000]], target, t_true
+
+
+@pytest.fixture(scope="module")
+def scene_pair(tmp_path_factory):
+    """The scene of seed 11 (see `moved_scene`), also written as PLY files."""
+    source, target, t_true = moved_scene(11)
     folder = tmp_path_factory.mktemp("pair")
     write_ascii_ply(folder / "source.ply", source)
     write_ascii_ply(folder / "target.ply", target)
@@ -140,17 +145,26 @@ def test_photometric_term_finds_a_slide_along_a_painted_plane(cli, tmp_path):
 
 
 @pytest.mark.parametrize("method", ["point", "svd"])
-def test_anderson_acceleration_same_optimum_fewer_iterations(scene_pair, method):
+def test_anderson_acceleration_same_optimum_fewer_iterations(method):
     # Point-to-point has many fixed points along its valley, millimetres apart here: the
-    # accelerated run may end at another one, but not a worse one, and sooner.
-    source, target, t_true, _ = scene_pair
+    # accelerated run may end at another one, but not a worse one. The extrapolation is a
+    # heuristic, so its iterations are judged over twelve scenes: fewer in total and in most
+    # of them (when measured: 437 -> 340 and 434 -> 380 in total; fewer in 11 and 10 of the
+    # 12, more in one).
     kw = dict(method=method, voxel=0.1, max_correspondence=0.5, max_iterations=300)
-    plain = slam_rs.register(source, target, anderson=0, **kw)
-    fast = slam_rs.register(source, target, **kw)
-    assert plain.converged and fast.converged
-    (dt_p, dr_p), (dt_f, dr_f) = pose_error(plain.transform, t_true), pose_error(fast.transform, t_true)
-    assert dt_f <= dt_p * 1.05 and dr_f <= dr_p * 1.05, (dt_p, dr_p, dt_f, dr_f)
-    assert fast.iterations < plain.iterations, (fast.iterations, plain.iterations)
+    seeds = range(11, 23)
+    plain_total = fast_total = sooner = 0
+    for seed in seeds:
+        source, target, t_true = moved_scene(seed)
+        plain = slam_rs.register(source, target, anderson=0, **kw)
+        fast = slam_rs.register(source, target, **kw)
+        assert plain.converged and fast.converged, seed
+        (dt_p, dr_p), (dt_f, dr_f) = pose_error(plain.transform, t_true), pose_error(fast.transform, t_true)
+        assert dt_f <= dt_p * 1.05 and dr_f <= dr_p * 1.05, (seed, dt_p, dr_p, dt_f, dr_f)
+        plain_total += plain.iterations
+        fast_total += fast.iterations
+        sooner += fast.iterations < plain.iterations
+    assert fast_total < plain_total and sooner > len(seeds) // 2, (plain_total, fast_total, sooner)
     with pytest.raises(slam_rs.InvalidInputError, match="anderson"):
         slam_rs.register(source, target, anderson=9, **kw)
 
