@@ -12,7 +12,8 @@ Open3D (0.20, TBB) runs its registration on every core it may use and has no thr
 calls run in a child process that holds itself to 1 or 2 cores by its CPU affinity before it imports
 anything; the child measures the cores its calls used (CPU time / wall time) and the table prints that.
 Then accuracy with the downsampling taken out: small_gicp's voxel-grid sizes on 1 and 2 threads, both libraries on
-the same downsampled clouds at the benchmark's criteria and run to convergence, and the Velodyne pair turned into
+the same downsampled clouds at the benchmark's criteria and run to convergence (where converged point-to-point poses
+differ, each library restarted at the other's pose and the objective at each), and the Velodyne pair turned into
 `--frames` random world frames (point-to-plane objectives that depend on the frame show it there).
 Usage: python3 benches/icp_peers.py [--data DIR] [--repeat 5] [--rounds 3] [--basin 100] [--frames 20]
        [--only kitti-stereo,...]   (--rounds 0 --basin 0: the accuracy tables alone)
@@ -35,6 +36,7 @@ for pkg, mod in [("small_gicp", "small_gicp"), ("open3d", "open3d"), ("kiss-icp"
 import numpy as np
 import open3d as o3d
 import small_gicp
+from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -221,6 +223,29 @@ def small_gicp_align_prepared(source, target, kind, max_corr, init, **criteria):
     return small_gicp.align(tc, sc, tt, init_T_target_source=init, registration_type=kind,
                             max_correspondence_distance=max_corr, num_threads=1, **criteria).T_target_source
 
+def error_cell(t, ref):
+    """A table cell: rotation error deg / translation error mm of `t` against `ref`."""
+    rot, trans = rot_trans_error(t, ref)
+    return "%.4f / %.3f" % (rot, trans * 1e3)
+
+def fixed_points(name, voxel, method, max_corr, ref, sfile, tfile, spts, tpts, sg_clouds, sg_pose, our_pose):
+    """Two converged point-to-point poses more than 1e-3 deg or 0.1 mm apart: whether each is a
+    fixed point of the other library too (restarted there, run to convergence), and the objective at
+    each: over every source point its squared nearest-neighbour distance, capped at `max_corr`
+    squared (what a gated point-to-point ICP descends); and the pairs within `max_corr`."""
+    tree = cKDTree(tpts)
+    def objective(t):
+        dist, _ = tree.query(spts @ t[:3, :3].T + t[:3, 3])
+        return np.minimum(dist, max_corr).dot(np.minimum(dist, max_corr)), int((dist < max_corr).sum())
+    print(f"\nConverged {method} poses apart on {name} {voxel} m: each restarted at the other's, 1 thread, run to convergence")
+    print("| start | small_gicp ends at deg / mm | ours ends at deg / mm | objective at the start m^2 (pairs) |")
+    print("|---|---|---|---|")
+    for label, start in (("small_gicp's optimum", sg_pose), (f"ours ({method})", our_pose)):
+        sg = small_gicp_align_prepared(*sg_clouds, "ICP", max_corr, start, **CONVERGED)
+        _, _, ts = run_ours(sfile, tfile, 0, method, 1, 1, max_corr, start, criteria=CONVERGED_OURS)
+        e, n = objective(start)
+        print(f"| {label} | {error_cell(sg, ref)} | {error_cell(ts[0], ref)} | {e:.7f} ({n}) |")
+
 def equal_inputs(cases, frames, out_dir):
     """Accuracy with the downsampling taken out of the comparison. Both libraries register the same
     downsampled clouds (small_gicp's own 1-thread voxel grid, rounded to f32, which both read; ours
@@ -248,7 +273,7 @@ def equal_inputs(cases, frames, out_dir):
           "benchmark's criteria (0.1 deg, 1 mm, 20 iterations) and run to convergence (300, 1e-7 deg, 1e-9 m)")
     print("| dataset | voxel m | method | small_gicp | ours | small_gicp, converged | ours, converged |")
     print("|---|---|---|---|---|---|---|")
-    fmt = lambda t, ref: "%.4f / %.3f" % (lambda e: (e[0], e[1] * 1e3))(rot_trans_error(t, ref))
+    apart = []
     for name, voxel, max_corr, init, ref, ((sfile, spts), (tfile, tpts)) in prepared:
         sg_clouds = small_gicp_prepared(spts), small_gicp_prepared(tpts)
         for method, sg_kind, _ in METHODS:
@@ -256,8 +281,12 @@ def equal_inputs(cases, frames, out_dir):
             for criteria, ours_criteria in (({}, []), (CONVERGED, CONVERGED_OURS)):
                 sg = small_gicp_align_prepared(*sg_clouds, sg_kind, max_corr, init, **criteria)
                 _, _, ts = run_ours(sfile, tfile, 0, method, 1, 1, max_corr, init, criteria=ours_criteria)
-                cells += [fmt(sg, ref), fmt(ts[0], ref)]
+                cells += [error_cell(sg, ref), error_cell(ts[0], ref)]
             print(f"| {name} | {voxel} | {method} | " + " | ".join(cells) + " |")
+            if sg_kind == "ICP" and max(np.array(rot_trans_error(ts[0], sg)) / (1e-3, 1e-4)) > 1:
+                apart.append((name, voxel, method, max_corr, ref, sfile, tfile, spts, tpts, sg_clouds, sg, ts[0]))
+    for case in apart:
+        fixed_points(*case)
 
     if frames <= 0 or not any(p[0] == "velodyne" for p in prepared):
         return
