@@ -236,7 +236,8 @@ def fixed_points(name, voxel, method, max_corr, ref, sfile, tfile, spts, tpts, s
     tree = cKDTree(tpts)
     def objective(t):
         dist, _ = tree.query(spts @ t[:3, :3].T + t[:3, 3])
-        return np.minimum(dist, max_corr).dot(np.minimum(dist, max_corr)), int((dist < max_corr).sum())
+        capped = np.minimum(dist, max_corr)
+        return capped.dot(capped), int((dist < max_corr).sum())
     print(f"\nConverged {method} poses apart on {name} {voxel} m: each restarted at the other's, 1 thread, run to convergence")
     print("| start | small_gicp ends at deg / mm | ours ends at deg / mm | objective at the start m^2 (pairs) |")
     print("|---|---|---|---|")
@@ -283,7 +284,8 @@ def equal_inputs(cases, frames, out_dir):
                 _, _, ts = run_ours(sfile, tfile, 0, method, 1, 1, max_corr, init, criteria=ours_criteria)
                 cells += [error_cell(sg, ref), error_cell(ts[0], ref)]
             print(f"| {name} | {voxel} | {method} | " + " | ".join(cells) + " |")
-            if sg_kind == "ICP" and max(np.array(rot_trans_error(ts[0], sg)) / (1e-3, 1e-4)) > 1:
+            gap_deg, gap_m = rot_trans_error(ts[0], sg)
+            if sg_kind == "ICP" and (gap_deg > 1e-3 or gap_m > 1e-4):
                 apart.append((name, voxel, method, max_corr, ref, sfile, tfile, spts, tpts, sg_clouds, sg, ts[0]))
     for case in apart:
         fixed_points(*case)
