@@ -205,9 +205,13 @@ def measure_round(cases, repeat, rows, cores):
                     rows.append((name, voxel, method, "ours-approx" if approx else "ours", threads, ms, ms / base,
                                  *rot_trans_error(ts[0], ref), ms_fast))
 
-# Run to convergence: the optimum of each objective rather than where its iterations stop.
-CONVERGED = dict(max_iterations=300, rotation_epsilon=np.radians(1e-7), translation_epsilon=1e-9)
-CONVERGED_OURS = ["--max-iterations", "300", "--rotation-eps-deg", "1e-7", "--translation-eps", "1e-9"]
+# Run to convergence: the optimum of each objective rather than where its iterations stop
+# (iterations, rotation step deg, translation step m), as small_gicp's and register_bench's arguments.
+CONVERGED_ITERATIONS, CONVERGED_DEG, CONVERGED_M = 300, 1e-7, 1e-9
+CONVERGED = dict(max_iterations=CONVERGED_ITERATIONS, rotation_epsilon=np.radians(CONVERGED_DEG),
+                 translation_epsilon=CONVERGED_M)
+CONVERGED_OURS = ["--max-iterations", str(CONVERGED_ITERATIONS), "--rotation-eps-deg", repr(CONVERGED_DEG),
+                  "--translation-eps", repr(CONVERGED_M)]
 
 def small_gicp_prepared(pts):
     """small_gicp's cloud of already downsampled points: its normals and covariances from the
