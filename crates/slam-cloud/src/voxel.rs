@@ -202,7 +202,9 @@ pub(crate) fn voxel_ids(positions: &[Point3<f32>], voxel_m: f32) -> Result<(Vec<
     // A table sized for the worst case (one voxel per point) would not fit in cache; start
     // smaller and grow. The table stays with the thread for the next call (a frame pipeline
     // downsamples similar clouds over and over): no allocation, page faults or regrowth then.
-    // Consecutive points of a scan mostly share a voxel: skip the lookup then.
+    // Every point looks its key up, even one in its predecessor's voxel: a lookup of a key
+    // just seen hits the cache, where a test for the repeat would be a branch mispredicted
+    // whenever the voxel changes (a third of a stereo cloud's points).
     thread_local! {
         static TABLE: std::cell::RefCell<Option<VoxelTable>> = const { std::cell::RefCell::new(None) };
     }
@@ -354,7 +356,6 @@ impl VoxelKeyer {
 /// a point lies outside the keyer's grid.
 fn assign_ids(positions: &[Point3<f32>], keyer: &VoxelKeyer, table: &mut VoxelTable) -> Option<(Vec<u32>, usize)> {
     let mut next = 0u32;
-    let (mut last_key, mut last_id) = (EMPTY, u32::MAX);
     let mut inside = true;
     let mut ids = Vec::with_capacity(positions.len());
     let mut batch = [EMPTY; KEY_BATCH];
@@ -366,12 +367,9 @@ fn assign_ids(positions: &[Point3<f32>], keyer: &VoxelKeyer, table: &mut VoxelTa
             if key == EMPTY {
                 return u32::MAX;
             }
-            if key != last_key {
-                let (id, inserted) = table.get_or_insert(key, next);
-                next += u32::from(inserted);
-                (last_key, last_id) = (key, id);
-            }
-            last_id
+            let (id, inserted) = table.get_or_insert(key, next);
+            next += u32::from(inserted);
+            id
         }));
     }
     inside.then_some((ids, next as usize))
