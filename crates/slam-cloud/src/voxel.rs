@@ -23,6 +23,11 @@ const EMPTY: u64 = u64::MAX;
 /// A thread keeps its voxel table for the next call up to this many slots (4 MiB).
 const MAX_KEPT_SLOTS: usize = 1 << 18;
 
+/// Fullest a voxel table gets, as a fraction of its slots: linear probing's runs of filled
+/// slots grow long beyond it (a Velodyne scan's 16k voxels at 0.1 m filled a table half and
+/// took 20 % longer to key).
+const MAX_LOAD: (usize, usize) = (3, 8);
+
 /// Open-addressing hash map from packed voxel key to voxel id (linear probing); a slot
 /// holds key and id together so a probe touches one cache line.
 pub(crate) struct VoxelTable {
@@ -33,16 +38,20 @@ pub(crate) struct VoxelTable {
 }
 
 impl VoxelTable {
-    /// A table sized for about `n` distinct keys; it grows as needed, at most 3/8 full (linear
-    /// probing's runs of filled slots grow long beyond that: a Velodyne scan's 16k voxels at
-    /// 0.1 m filled a table half and took 20 % longer to key).
+    /// A table sized for about `n` distinct keys; it grows as needed, never fuller than
+    /// [`MAX_LOAD`].
     pub(crate) fn with_capacity(n: usize) -> Self {
         Self::with_slots(Self::slots_for(n))
     }
 
-    /// Slot count that holds `n` keys at most 3/8 full.
+    /// Slot count that holds `n` keys at most [`MAX_LOAD`] full.
     fn slots_for(n: usize) -> usize {
-        (n.max(512) * 8 / 3).next_power_of_two()
+        (n.max(512) * MAX_LOAD.1).div_ceil(MAX_LOAD.0).next_power_of_two()
+    }
+
+    /// Whether the keys fill more than [`MAX_LOAD`] of the slots.
+    fn overfull(&self) -> bool {
+        self.len * MAX_LOAD.1 > self.slots.len() * MAX_LOAD.0
     }
 
     fn with_slots(cap: usize) -> Self {
@@ -96,7 +105,7 @@ impl VoxelTable {
             if entry.0 == EMPTY {
                 *entry = (key, new_id);
                 self.len += 1;
-                if 8 * self.len > 3 * self.slots.len() {
+                if self.overfull() {
                     self.grow();
                 }
                 return (new_id, true);
