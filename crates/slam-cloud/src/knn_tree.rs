@@ -4,7 +4,7 @@
 //! kiddo answers 1-NN queries fast, but its k-NN path collects into a fresh vector per query
 //! and measured about 6x its 1-NN cost for k = 10. This tree is specialised for the
 //! "k neighbours of every point" workload instead: points are stored contiguously in leaf
-//! order (a leaf is one cache-friendly run), leaves hold up to [`LEAF_SIZE`] points, the
+//! order (a leaf is one cache-friendly run), every leaf but one holds [`LEAF_SIZE`] points, the
 //! search keeps the k best in a caller-owned k-slot max-heap and prunes with the incremental
 //! squared distance to each cell. Whole-cloud queries ([`KnnTree::map_all`]) go further:
 //! neighbouring points share one gathering of candidate leaves and each scans only those,
@@ -33,7 +33,7 @@ const QUERY_CHUNK: usize = 512;
 const SHRINK_SCALE: f32 = 1.0 - 1e-4;
 
 /// Most points in one group of whole-cloud queries sharing one candidate gathering.
-pub const GROUP_POINTS: usize = 24;
+pub const GROUP_POINTS: usize = 32;
 
 /// A query shares its group's candidates only within this many k-th neighbour distances of
 /// the group's centre (beyond, it searches the tree itself).
@@ -832,7 +832,7 @@ fn build_into(items: &mut [([f32; 3], u32)], base: usize, nodes: &mut Vec<Node>)
         }
     }
     let axis = (0..3).max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b]))).unwrap_or(0);
-    let mid = n / 2;
+    let mid = split_count(n);
     items.select_nth_unstable_by(mid, |a, b| a.0[axis].total_cmp(&b.0[axis]));
     let split = items.get(mid).map_or(0.0, |it| it.0[axis]);
     let at = nodes.len();
@@ -854,6 +854,15 @@ fn build_into(items: &mut [([f32; 3], u32)], base: usize, nodes: &mut Vec<Node>)
         }
         build_into(right, base + mid, nodes);
     }
+}
+
+/// How many of a node's `n > LEAF_SIZE` points go to its left child: half of its full leaves'
+/// worth, rounded up, so that every subtree but the one holding the remainder splits into full
+/// leaves. Only one leaf of the tree is then short of [`LEAF_SIZE`] points: a vector leaf scan
+/// does the same work for a full leaf as for a short one, and fewer, fuller leaves mean fewer
+/// nodes to build and to pass on every search (median splits leave leaves of 8 to 16 points).
+fn split_count(n: usize) -> usize {
+    LEAF_SIZE * (n / LEAF_SIZE).div_ceil(2)
 }
 
 /// The bounding box of each leaf's points (see [`KnnTree::boxes`]).
@@ -931,6 +940,20 @@ mod tests {
                     assert_eq!((points[nb.index] - q).norm_squared(), nb.distance_sq_m2);
                 }
             }
+        }
+    }
+
+    /// Every leaf but the one with the remainder is full, and the leaves partition the points.
+    #[test]
+    fn all_leaves_but_one_are_full() {
+        for n in [1usize, 16, 17, 31, 32, 33, 48, 100, 257, 1000, 20_000] {
+            let tree = KnnTree::build(&cloud(n, n as u64)).unwrap();
+            let sizes: Vec<usize> =
+                tree.nodes.iter().filter(|nd| nd.axis == LEAF).map(|nd| (nd.right - nd.left) as usize).collect();
+            assert_eq!(sizes.iter().sum::<usize>(), n, "n {n}");
+            assert_eq!(sizes.len(), n.div_ceil(LEAF_SIZE), "n {n}: fewest leaves");
+            let short = sizes.iter().filter(|&&s| s != LEAF_SIZE).count();
+            assert_eq!(short, usize::from(n % LEAF_SIZE != 0), "n {n}: leaves {sizes:?}");
         }
     }
 
