@@ -41,7 +41,7 @@ const SHARE_REACH: f32 = 2.0;
 
 /// A query first looks for its neighbours within this factor of the previous query's k-th
 /// distance (falling back to its safe bound when fewer than k lie inside).
-const OPTIMISM: f32 = 1.05;
+const OPTIMISM: f32 = 1.12;
 
 /// A query's admitted candidates are cut back to the k nearest when they reach `CROWD * k`.
 const CROWD: usize = 4;
