@@ -861,6 +861,7 @@ fn build_into(items: &mut [([f32; 3], u32)], base: usize, nodes: &mut Vec<Node>)
 /// leaves. Only one leaf of the tree is then short of [`LEAF_SIZE`] points: a vector leaf scan
 /// does the same work for a full leaf as for a short one, and fewer, fuller leaves mean fewer
 /// nodes to build and to pass on every search (median splits leave leaves of 8 to 16 points).
+/// For `n > LEAF_SIZE` the count lies in `LEAF_SIZE..n`, so both children hold points.
 fn split_count(n: usize) -> usize {
     LEAF_SIZE * (n / LEAF_SIZE).div_ceil(2)
 }
