@@ -63,7 +63,7 @@ impl VoxelTable {
     fn clear(&mut self, n: usize) {
         let wanted = Self::slots_for(n);
         if wanted > self.slots.len() || self.slots.len() > 16 * wanted {
-            *self = Self::with_capacity(n);
+            *self = Self::with_slots(wanted);
         } else {
             self.slots.fill((EMPTY, 0));
             self.len = 0;
